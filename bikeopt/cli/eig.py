@@ -1,0 +1,51 @@
+"""``bikeopt eig``: eigenvalues against speed, weave and capsize speeds, root-locus plot."""
+
+from __future__ import annotations
+
+import json
+
+from bikeopt.cli.common import speed_range
+
+
+def register(sub) -> None:
+    p = sub.add_parser("eig", help="eigenvalues against speed; weave and capsize speeds",
+                       description="Eigenvalues of the bicycle against forward speed (Fig. 3.3).")
+    p.add_argument("--bicycle", required=True, choices=["benchmark", "steer-by-wire"],
+                   help="bicycle preset")
+    p.add_argument("--haptics", choices=["on", "off"], default="on",
+                   help="steer-by-wire haptic feedback (default on)")
+    p.add_argument("--speeds", type=speed_range, default=(0.0, 10.0, 0.01),
+                   metavar="START:STOP:STEP", help="speed grid in m/s (default 0:10:0.01)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="write the root-locus plot")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bikeopt import bicycle, eigen
+    from bikeopt.errors import BikeoptInputError
+
+    if args.bicycle == "benchmark" and args.haptics == "off":
+        raise BikeoptInputError("--haptics", "off", "'on' for the benchmark bicycle "
+                                "(haptics off exists only for steer-by-wire)")
+    bike = bicycle.preset(args.bicycle, args.haptics)
+    analysis = eigen.analyse(bike, eigen.speed_grid(*args.speeds))
+    if args.plot:
+        from bikeopt.plots import save
+        from bikeopt.plots.bicycle import root_locus
+
+        save(root_locus(analysis), args.plot)
+    if args.json:
+        print(json.dumps(analysis.to_dict()))
+    else:
+        def fmt(v):
+            return "none in range" if v is None else f"{v:.12g} m/s"
+
+        print(f"{analysis.bicycle}")
+        print(f"  weave speed:   {fmt(analysis.weave_speed)}")
+        print(f"  capsize speed: {fmt(analysis.capsize_speed)}")
+        ranges = ", ".join(f"{lo:.4g}-{hi:.4g} m/s" for lo, hi in analysis.stable_ranges)
+        print(f"  stable range:  {ranges or 'none in range'}")
+        if args.plot:
+            print(f"  plot written to {args.plot}")
+    return 0

@@ -1,0 +1,51 @@
+"""Entry point of the ``bikeopt`` command.
+
+Each subcommand lives in its own module of :mod:`bikeopt.cli` with ``register(subparsers)``
+(adds its parser and sets ``func``). Bad input raises :class:`~bikeopt.errors.BikeoptInputError`,
+printed here as a one-line error with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from bikeopt import __version__
+from bikeopt.errors import BikeoptError
+
+SUBCOMMANDS = ("eig",)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage dump) with exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="bikeopt", description="Identification of bicycle rider control.")
+    parser.add_argument("--version", action="version", version=f"bikeopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
+    for name in SUBCOMMANDS:
+        importlib.import_module(f"bikeopt.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except BikeoptError as exc:
+        print(f"bikeopt {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into head and friends
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
