@@ -1,0 +1,245 @@
+"""The rider-bicycle closed loop: simulation, derivatives and stability.
+
+:class:`ClosedLoop` ties a bicycle at a speed, the neuromuscular filter and a rider model into
+the discrete loop of CONVENTIONS.md (``dt = 5`` ms, everything at rest at ``k = 0``,
+``y_k = C x_k``, ``a_k`` from information available at step ``k``,
+``x_{k+1} = A x_k + B a_k + H w_k``). It chooses the form of the step map
+(:mod:`bikeopt.stepmaps`): the 7-state delay-free form whenever it is exact (zero delay, or a
+predictor with a perfect internal model), the general form with delay lines otherwise.
+
+A remnant ``r_k`` [N m] may be added to the neural command: ``a_k = -K s_k + r_k``. It is part of
+the motor command, so the efference copy that drives the internal model includes it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from bikeopt.bicycle import BicycleModel
+from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.neuromuscular import NeuromuscularParameters, schwab2013
+from bikeopt.plant import discrete_plant
+from bikeopt.predictor import disturbance_filter, segments
+from bikeopt.riders import RiderModel
+from bikeopt.sensitivity import pairs, runner
+from bikeopt.stepmaps import Structure, step_map
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """A simulated run.
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,)
+        ``t_k = k dt`` [s].
+    w : ndarray, shape (N,)
+        Disturbance [N or N m].
+    signals : dict of str -> ndarray, shape (N,)
+        Outputs by name (see :attr:`ClosedLoop.output_names`).
+    gains : dict
+        The gains used.
+    """
+
+    time: np.ndarray
+    w: np.ndarray
+    signals: dict
+    gains: dict
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+
+def _causal_filter(taps: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``out[i, k] = sum_l taps[i, l] w[k - l]`` for every row of ``taps``, by FFT."""
+    from scipy.fft import irfft, next_fast_len, rfft
+
+    n = next_fast_len(w.size + taps.shape[1], real=True)
+    return irfft(rfft(taps, n, axis=1) * rfft(w, n), n, axis=1)[:, : w.size]
+
+
+class ClosedLoop:
+    """A rider model closing the loop around a bicycle at one speed.
+
+    Parameters
+    ----------
+    bicycle : BicycleModel
+        The plant (for example ``steer_by_wire("off")`` for the haptics-off condition).
+    speed : float
+        Forward speed [m/s].
+    rider : RiderModel
+        The rider; its ``internal_model`` (None: perfect) is used by predictors.
+    neuromuscular : NeuromuscularParameters, optional
+        Default :func:`bikeopt.neuromuscular.schwab2013`.
+    dt : float
+        Time step [s], default 0.005.
+    """
+
+    def __init__(self, bicycle: BicycleModel, speed: float, rider: RiderModel,
+                 neuromuscular: NeuromuscularParameters | None = None, dt: float = 0.005):
+        require_positive("dt", dt)
+        self.bicycle, self.speed, self.rider, self.dt = bicycle, float(speed), rider, float(dt)
+        self.neuromuscular = neuromuscular or schwab2013()
+        if rider.intrinsic == bicycle.has_heading:
+            expected = ("the steering-perturbation bicycle (no heading)" if rider.intrinsic
+                        else "a bicycle with heading (lateral problem)")
+            raise BikeoptInputError("bicycle", bicycle.name, f"{expected} for the {rider.kind} "
+                                    "model")
+        self.plant = discrete_plant(bicycle, speed, self.neuromuscular, dt)
+        steps = rider.delays.steps(dt)
+        perfect = rider.internal_model is None or rider.internal_model == bicycle
+        delay_free = rider.kind == "zero-delay" or (rider.predictor is not None and perfect)
+        nch = len(rider.channels)
+        self.structure = Structure(
+            form="delay-free" if delay_free else "general", n=self.plant.A.shape[0],
+            n_channels=nch, steps=tuple(0 for _ in steps) if delay_free else steps,
+            predictor=None if delay_free else rider.predictor, intrinsic=rider.intrinsic)
+        self.steps = steps
+        p = self.plant
+        params = [p.A.ravel("F"), p.B.ravel("F"), p.H]
+        self.disturbance_taps = None
+        if delay_free and rider.predictor:
+            self.disturbance_taps = disturbance_filter(p.A, p.H, steps,
+                                                       smith=rider.predictor == "vdrop")
+        if not delay_free and rider.predictor:
+            internal = (p if perfect else
+                        discrete_plant(rider.internal_model, speed, self.neuromuscular, dt))
+            for seg in segments(internal.A, internal.B[:, 0], steps):
+                params += [seg.Phi.ravel("F"), seg.G.ravel("F")]
+            params += [internal.A[-2:, -2:].ravel("F"), internal.B[-2:, 0]]
+        self.P = np.concatenate(params)
+        assert self.P.size == self.structure.n_params
+
+    @property
+    def output_names(self) -> tuple:
+        """Names of the simulated signals, in the order of the step map's outputs."""
+        extra = ("T_ref", "T_int") if self.rider.intrinsic else ()
+        return tuple(self.rider.channels) + ("a",) + extra
+
+    @property
+    def output_units(self) -> tuple:
+        from bikeopt.delays import CHANNEL_UNITS
+
+        units = {**CHANNEL_UNITS, "a": "N m", "T_ref": "N m", "T_int": "N m"}
+        return tuple(units[n] for n in self.output_names)
+
+    def step_function(self) -> ca.Function:
+        """The CasADi step map ``(z, u, K, P) -> (z_next, out)`` of this loop's structure."""
+        return step_map(self.structure)
+
+    def inputs(self, w, remnant=None) -> np.ndarray:
+        """Per-step input matrix ``U`` of the step map, shape (n_inputs, N)."""
+        w = np.asarray(w, dtype=float)
+        if w.ndim != 1 or w.size == 0:
+            raise BikeoptInputError("w", f"array of shape {w.shape}", "a non-empty 1-D array")
+        if not np.all(np.isfinite(w)):
+            bad = int(np.flatnonzero(~np.isfinite(w))[0])
+            raise BikeoptInputError(f"w[{bad}]", w[bad], "finite disturbance values")
+        r = np.zeros_like(w) if remnant is None else np.asarray(remnant, dtype=float)
+        if r.shape != w.shape:
+            raise BikeoptInputError("remnant", f"array of shape {r.shape}",
+                                    f"the shape of w, {w.shape}")
+        rows = [w, r]
+        if self.structure.form == "delay-free":
+            nch = self.structure.n_channels
+            if self.disturbance_taps is None:
+                rows += [np.zeros_like(w)] * nch
+            else:
+                rows += list(_causal_filter(self.disturbance_taps, w))
+        return np.vstack(rows)
+
+    def simulate(self, w, gains, remnant=None) -> Simulation:
+        """Simulate from rest with disturbance ``w`` (one value per step) and ``gains``.
+
+        Parameters
+        ----------
+        w : array_like, shape (N,)
+            Disturbance per step: lateral force [N] or steer torque [N m].
+        gains : dict or sequence
+            Gains by name or in canonical order (see :meth:`RiderModel.gain_vector`).
+        remnant : array_like, shape (N,), optional
+            Added to the neural command [N m].
+        """
+        K = self.rider.gain_vector(gains)
+        U = self.inputs(w, remnant)
+        out = self.run(U, K, order=0)
+        signals = {name: out[:, i].copy() for i, name in enumerate(self.output_names)}
+        return Simulation(time=self.dt * np.arange(U.shape[1]), w=U[0].copy(), signals=signals,
+                          gains=self.rider.gain_dict(K))
+
+    def run(self, U: np.ndarray, K: np.ndarray, order: int = 0) -> np.ndarray:
+        """Run the (augmented) step map from rest over inputs ``U`` (n_inputs, N).
+
+        Parameters
+        ----------
+        U : ndarray, shape (n_inputs, N)
+            From :meth:`inputs`.
+        K : ndarray, shape (n_gains,)
+            All gains in canonical order.
+        order : {0, 1, 2}
+            0: outputs only; 1: plus first derivatives; 2: plus second derivatives.
+
+        Returns
+        -------
+        ndarray, shape (N, n_outputs * n_blocks)
+            Blocks of ``n_outputs`` columns: outputs, ``d out / d K_i`` for every gain, then
+            ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.sensitivity.pairs`).
+        """
+        run = runner(self.structure, order)
+        _, out = run(np.zeros(run.nz), U.T, K, self.P)
+        return out
+
+    def derivatives(self, w, gains, remnant=None, order: int = 1):
+        """Outputs and their exact derivatives with respect to every gain.
+
+        Returns
+        -------
+        out : ndarray, shape (N, n_outputs)
+        jac : ndarray, shape (N, n_outputs, n_gains)
+        hess : ndarray, shape (N, n_outputs, n_gains, n_gains)
+            Only when ``order == 2``.
+        """
+        K = self.rider.gain_vector(gains)
+        raw = self.run(self.inputs(w, remnant), K, order)
+        no, ng = len(self.output_names), len(K)
+        N = raw.shape[0]
+        out = raw[:, :no]
+        jac = raw[:, no: no * (1 + ng)].reshape(N, ng, no).transpose(0, 2, 1)
+        if order < 2:
+            return out, jac
+        flat = raw[:, no * (1 + ng):].reshape(N, -1, no)
+        hess = np.empty((N, no, ng, ng))
+        for c, (i, j) in enumerate(pairs(ng)):
+            hess[:, :, i, j] = hess[:, :, j, i] = flat[:, c]
+        return out, jac, hess
+
+    def matrices(self, gains):
+        """Dense closed-loop matrices of the step map at ``gains``.
+
+        Returns
+        -------
+        A_cl : ndarray, shape (n_state, n_state)
+        B_cl : ndarray, shape (n_state, n_inputs)
+        C_cl : ndarray, shape (n_outputs, n_state)
+        D_cl : ndarray, shape (n_outputs, n_inputs)
+            ``z_{k+1} = A_cl z_k + B_cl u_k``, ``out_k = C_cl z_k + D_cl u_k``.
+        """
+        K = self.rider.gain_vector(gains)
+        f = self.step_function()
+        z, u = ca.SX.sym("z", self.structure.n_state), ca.SX.sym("u", self.structure.n_inputs)
+        zn, out = f(z, u, K, self.P)
+        jac = ca.Function("linearized", [z, u], [ca.jacobian(zn, z), ca.jacobian(zn, u),
+                                          ca.jacobian(out, z), ca.jacobian(out, u)])
+        res = jac(np.zeros(self.structure.n_state), np.zeros(self.structure.n_inputs))
+        return tuple(np.asarray(ca.densify(m)) for m in res)
+
+    def spectral_radius(self, gains) -> float:
+        """Largest eigenvalue magnitude of the closed-loop map (< 1: stable)."""
+        A_cl = self.matrices(gains)[0]
+        return float(np.max(np.abs(np.linalg.eigvals(A_cl))))
+
+    def is_stable(self, gains) -> bool:
+        return self.spectral_radius(gains) < 1.0

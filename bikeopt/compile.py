@@ -1,0 +1,183 @@
+"""Compile CasADi functions to shared libraries once and reuse them across runs and processes.
+
+CasADi's code generator turns a step map into C source, to which a small loop driver is added
+(CasADi's own ``mapaccum`` copies the constant inputs to every step, which dominated the run
+time); the source is hashed together with the compiler command and CasADi's version, compiled
+with ``gcc -O2`` into a cache folder and loaded with ctypes. Identical maps (the same model
+structure) therefore compile once per machine; later runs and worker processes load the library
+in milliseconds. Without a C
+compiler (or with ``BIKEOPT_NO_COMPILE=1``) the functions run in CasADi's virtual machine: slower,
+and bikeopt says so once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+FLAGS = ("-O2", "-shared", "-fPIC")
+_warned = False
+
+
+def cache_dir() -> Path:
+    """Folder of compiled libraries.
+
+    ``$BIKEOPT_CACHE/compiled``, or ``~/.cache/bikeopt/compiled`` when the variable is unset.
+    """
+    root = os.environ.get("BIKEOPT_CACHE") or Path.home() / ".cache" / "bikeopt"
+    return Path(root) / "compiled"
+
+
+def compiler() -> str | None:
+    """The C compiler used, or None when compilation is off or unavailable."""
+    if os.environ.get("BIKEOPT_NO_COMPILE", "") not in ("", "0"):
+        return None
+    return os.environ.get("CC") if os.environ.get("CC") else shutil.which("gcc") or shutil.which(
+        "cc")
+
+
+def _warn_once(reason: str) -> None:
+    global _warned
+    if not _warned:
+        warnings.warn(f"bikeopt: {reason}; CasADi functions run uncompiled (slower)",
+                      RuntimeWarning, stacklevel=3)
+        _warned = True
+
+
+def build_library(source: str, name: str, cc: str) -> Path | None:
+    """Compile C ``source`` into the cache (keyed by its hash); the library path or None."""
+    key = hashlib.sha256("\n".join([source, cc, *FLAGS, ca.__version__]).encode()).hexdigest()
+    folder = cache_dir()
+    lib = folder / f"{name}_{key[:20]}.so"
+    if lib.exists():
+        return lib
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        c_file = Path(tmp) / f"{name}.c"
+        c_file.write_text(source)
+        out = Path(tmp) / "lib.so"
+        proc = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(out), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            _warn_once(f"compiling {name} failed ({proc.stderr.strip()[:200]})")
+            return None
+        os.replace(out, lib)  # atomic: concurrent processes never load a half-written file
+    return lib
+
+
+_DRIVER = r"""
+#include <stdlib.h>
+#include <string.h>
+CASADI_SYMBOL_EXPORT int bikeopt_run_@NAME@(const double* z0, const double* U, const double* K,
+    const double* P, double* zf, double* out, long n_steps, long nz, long nu, long nout) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  @NAME@_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const casadi_real** arg = malloc(sizeof(casadi_real*) * (sz_arg > 4 ? sz_arg : 4));
+  casadi_real** res = malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
+  casadi_int* iw = malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
+  casadi_real* w = malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
+  double* za = malloc(sizeof(double) * nz);
+  double* zb = malloc(sizeof(double) * nz);
+  int flag = 0;
+  memcpy(za, z0, sizeof(double) * nz);
+  for (long k = 0; k < n_steps; ++k) {
+    arg[0] = za; arg[1] = U + k * nu; arg[2] = K; arg[3] = P;
+    res[0] = zb; res[1] = out + k * nout;
+    if (@NAME@(arg, res, iw, w, 0)) { flag = 1; break; }
+    double* t = za; za = zb; zb = t;
+  }
+  memcpy(zf, za, sizeof(double) * nz);
+  free(arg); free(res); free(iw); free(w); free(za); free(zb);
+  return flag;
+}
+"""
+
+
+class LoopRunner:
+    """Runs a step map ``(z, u, K, P) -> (z_next, out)`` over many steps.
+
+    Compiled (a C loop around CasADi's generated step, loaded with ctypes) when a compiler is
+    available; otherwise CasADi's ``mapaccum`` in its virtual machine. Call it as
+    ``runner(z0, U, K, P)`` with ``U`` of shape (N, n_inputs); it returns ``(z_N, out)`` with
+    ``out`` of shape (N, n_outputs).
+    """
+
+    def __init__(self, step: ca.Function):
+        self.step = step
+        self.nz, self.nu = step.size1_in(0), step.size1_in(1)
+        self.nout = step.size1_out(1)
+        self._lib = None
+        self._vm = {}
+        cc = compiler()
+        if cc is None:
+            _warn_once("no C compiler found (or BIKEOPT_NO_COMPILE is set)")
+            return
+        name = step.name()
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        gen.add(step)
+        source = gen.dump() + _DRIVER.replace("@NAME@", name)
+        lib = build_library(source, name, cc)
+        if lib is not None:
+            import ctypes
+
+            self._lib = ctypes.CDLL(str(lib))
+            fn = getattr(self._lib, f"bikeopt_run_{name}")
+            dbl = ctypes.POINTER(ctypes.c_double)
+            fn.argtypes = [dbl] * 6 + [ctypes.c_long] * 4
+            fn.restype = ctypes.c_int
+            self._fn = fn
+
+    @property
+    def is_compiled(self) -> bool:
+        return self._lib is not None
+
+    def __call__(self, z0, U, K, P):
+        import numpy as np
+
+        U = np.ascontiguousarray(U, dtype=float)
+        n_steps = U.shape[0]
+        z0 = np.ascontiguousarray(z0, dtype=float)
+        K = np.ascontiguousarray(K, dtype=float)
+        P = np.ascontiguousarray(P, dtype=float)
+        if self._lib is not None:
+            import ctypes
+
+            zf = np.empty(self.nz)
+            out = np.empty((n_steps, self.nout))
+            ptr = ctypes.POINTER(ctypes.c_double)
+            flag = self._fn(*(a.ctypes.data_as(ptr) for a in (z0, U, K, P, zf, out)),
+                            n_steps, self.nz, self.nu, self.nout)
+            if flag:
+                raise RuntimeError(f"step map {self.step.name()} failed")
+            return zf, out
+        return self._run_vm(z0, U, K, P)
+
+    def _run_vm(self, z0, U, K, P, block: int = 100):
+        import numpy as np
+
+        n_steps = U.shape[0]
+        n_blocks = -(-n_steps // block)
+        padded = np.zeros((n_blocks * block, self.nu))
+        padded[:n_steps] = U
+        if block not in self._vm:
+            # mapaccum broadcasts K and P to every step; blocks keep that copy small.
+            acc = self.step.mapaccum("acc", block)
+            z, u = ca.MX.sym("z", self.nz), ca.MX.sym("u", self.nu, block)
+            k, p = ca.MX.sym("K", self.step.size1_in(2)), ca.MX.sym("P", self.step.size1_in(3))
+            zs, outs = acc(z, u, k, p)
+            self._vm[block] = ca.Function("blk", [z, u, k, p], [zs[:, -1], outs])
+        blk = self._vm[block]
+        z = z0
+        outs = []
+        for b in range(n_blocks):
+            z, out = blk(z, padded[b * block:(b + 1) * block].T, K, P)
+            outs.append(np.asarray(out).T)
+        out = np.vstack(outs)[:n_steps]
+        return np.asarray(z).ravel(), out

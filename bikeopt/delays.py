@@ -1,0 +1,81 @@
+"""Named sensory channels and their delays (thesis 3.3.2, CONVENTIONS.md "Sensory delays")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from bikeopt.errors import BikeoptInputError, require_finite
+
+LATERAL_CHANNELS = ("phidot", "deltadot", "phi", "delta", "psi", "T_delta")
+"""Sensed signals of the lateral problem, in the order of CONVENTIONS.md."""
+
+STEERING_CHANNELS = ("phidot", "deltadot", "phi", "delta", "T_delta")
+"""Sensed signals of the chapter-4 (steering perturbation) problem."""
+
+CHANNEL_UNITS = {"phidot": "rad/s", "deltadot": "rad/s", "phi": "rad", "delta": "rad",
+                 "psi": "rad", "T_delta": "N m"}
+
+THESIS_DELAYS = {"phidot": 0.050, "deltadot": 0.025, "phi": 0.200, "delta": 0.025,
+                 "psi": 0.200, "T_delta": 0.025}
+"""Channel delays [s]: vestibular 50 ms, muscle spindles and Golgi tendon organs 25 ms, vision
+200 ms (thesis 3.3.2)."""
+
+SOURCES = {"phidot": "vestibular", "deltadot": "muscle spindles", "phi": "vision",
+           "delta": "muscle spindles", "psi": "vision", "T_delta": "Golgi tendon organs"}
+
+
+@dataclass(frozen=True)
+class DelaySet:
+    """Delays of a set of sensory channels.
+
+    Attributes
+    ----------
+    channels : tuple of str
+        Channel names, in the order the rider senses them.
+    seconds : tuple of float
+        Delay of each channel [s], same order.
+    """
+
+    channels: tuple
+    seconds: tuple
+
+    def __post_init__(self):
+        if len(self.channels) != len(self.seconds):
+            raise BikeoptInputError("delays", dict(zip(self.channels, self.seconds, strict=False)),
+                                    "one delay per channel")
+        for name, d in zip(self.channels, self.seconds, strict=True):
+            require_finite(f"delay of {name}", d)
+            if d < 0:
+                raise BikeoptInputError(f"delay of {name}", d, "a delay >= 0 s")
+
+    @classmethod
+    def from_dict(cls, delays: dict, channels=LATERAL_CHANNELS) -> DelaySet:
+        missing = [c for c in channels if c not in delays]
+        if missing:
+            raise BikeoptInputError("delays", delays, f"a delay for every channel {channels}")
+        extra = [c for c in delays if c not in channels]
+        if extra:
+            raise BikeoptInputError("delays", extra, f"only channels {channels}")
+        return cls(tuple(channels), tuple(float(delays[c]) for c in channels))
+
+    @classmethod
+    def zero(cls, channels=LATERAL_CHANNELS) -> DelaySet:
+        return cls(tuple(channels), tuple(0.0 for _ in channels))
+
+    @classmethod
+    def thesis(cls, channels=LATERAL_CHANNELS) -> DelaySet:
+        return cls.from_dict({c: THESIS_DELAYS[c] for c in channels}, channels)
+
+    def as_dict(self) -> dict:
+        return dict(zip(self.channels, self.seconds, strict=True))
+
+    def steps(self, dt: float) -> tuple[int, ...]:
+        """Delays in whole steps of ``dt`` [s]; a delay that is not a whole number is an error."""
+        out = []
+        for name, d in zip(self.channels, self.seconds, strict=True):
+            n = round(d / dt)
+            if abs(n * dt - d) > 1e-9 * max(1.0, d):
+                raise BikeoptInputError(f"delay of {name}", d,
+                                        f"a whole number of time steps of {dt} s")
+            out.append(int(n))
+        return tuple(out)

@@ -1,0 +1,240 @@
+"""Rider control models: named gains, free and fixed gains, bounds (thesis 3.2.2-3.2.3, 4.1.2).
+
+Every model is a pure gain on sensed signals, ``a = -K s`` (negative feedback, CONVENTIONS.md),
+followed by the neuromuscular filter. The models differ in what ``s`` is:
+
+- ``zero-delay``: ``s_k = y_k``;
+- ``variable-delay``: ``s_k = m_k`` (each channel delayed by its own delay);
+- ``vdrop``: the variable delay reafferent optimal predictor (VDROP) with Smith correction;
+- ``dop``: the adapted discrete optimal predictor alone (no Smith correction);
+- ``cocontraction``: chapter 4, five reflexive gains on delayed signals plus two undelayed
+  intrinsic gains on steer angle and rate that bypass the neuromuscular filter.
+
+Removing a pathway (torque feedback, steer-rate feedback) fixes its gain at zero:
+``vdrop().without("K_Tdelta")``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from bikeopt.bicycle import BicycleModel
+from bikeopt.delays import LATERAL_CHANNELS, STEERING_CHANNELS, DelaySet
+from bikeopt.errors import BikeoptInputError, require_finite
+
+KINDS = ("zero-delay", "variable-delay", "vdrop", "dop", "cocontraction")
+
+_RATE, _ANGLE = "N m s/rad", "N m/rad"
+GAIN_UNITS = {"K_phidot": _RATE, "K_deltadot": _RATE, "K_phi": _ANGLE, "K_delta": _ANGLE,
+              "K_psi": _ANGLE, "K_Tdelta": "-", "K_int_deltadot": _RATE, "K_int_delta": _ANGLE}
+"""Units of every gain (the thesis writes kg m^2/s and kg m^2/s^2 for N m s/rad and N m/rad)."""
+
+# (lower, upper) bounds of 3.2.3 and (low, high) boxes for space-filling starts. Gains the thesis
+# leaves unbounded get infinite bounds but a finite start box around its reported values.
+_LIMITS = {
+    "K_phidot": ((-math.inf, math.inf), (-250.0, 0.0)),
+    "K_deltadot": ((0.0, math.inf), (0.0, 30.0)),
+    "K_phi": ((-250.0, 250.0), (-250.0, 0.0)),
+    "K_delta": ((0.0, math.inf), (0.0, 80.0)),
+    "K_psi": ((-250.0, 250.0), (-250.0, 0.0)),
+    "K_Tdelta": ((-math.inf, math.inf), (-2.0, 16.0)),
+    "K_int_deltadot": ((0.0, math.inf), (0.0, 20.0)),
+    "K_int_delta": ((0.0, math.inf), (0.0, 100.0)),
+}
+_STEERING_START = {"K_phidot": (-100.0, 0.0), "K_deltadot": (0.0, 10.0), "K_phi": (-150.0, 0.0),
+                   "K_delta": (0.0, 40.0), "K_Tdelta": (-1.5, 0.0)}
+
+
+@dataclass(frozen=True)
+class RiderModel:
+    """A rider control model.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    gain_names : tuple of str
+        All gains of the model in their canonical order (CONVENTIONS.md).
+    channels : tuple of str
+        Sensed channels fed back by the reflexive gains, same order as the first gains.
+    delays : DelaySet
+        Delay of every sensed channel.
+    fixed : tuple of (str, float)
+        Gains held at a value (a removed pathway is a gain fixed at 0).
+    bounds : tuple of (str, float, float)
+        Lower and upper bound of every gain (may be infinite).
+    start_box : tuple of (str, float, float)
+        Finite box for space-filling multistart points.
+    internal_model : BicycleModel or None
+        Bicycle of the rider's internal model for the predictor; None means a perfect internal
+        model (the plant itself). Ignored by models without a predictor.
+    """
+
+    kind: str
+    gain_names: tuple
+    channels: tuple
+    delays: DelaySet
+    fixed: tuple = ()
+    bounds: tuple = ()
+    start_box: tuple = ()
+    internal_model: BicycleModel | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise BikeoptInputError("model", self.kind, f"one of {KINDS}")
+
+    @property
+    def predictor(self) -> str | None:
+        """``"vdrop"``, ``"dop"`` or None."""
+        return self.kind if self.kind in ("vdrop", "dop") else None
+
+    @property
+    def intrinsic(self) -> bool:
+        return self.kind == "cocontraction"
+
+    @property
+    def fixed_gains(self) -> dict:
+        return dict(self.fixed)
+
+    @property
+    def free_gains(self) -> tuple:
+        """Names of the gains left free for estimation, in canonical order."""
+        fixed = self.fixed_gains
+        return tuple(g for g in self.gain_names if g not in fixed)
+
+    def bounds_of(self, name: str) -> tuple[float, float]:
+        return next((lo, hi) for n, lo, hi in self.bounds if n == name)
+
+    def start_box_of(self, name: str) -> tuple[float, float]:
+        return next((lo, hi) for n, lo, hi in self.start_box if n == name)
+
+    def units(self) -> dict:
+        """Unit of every gain."""
+        return {g: GAIN_UNITS[g] for g in self.gain_names}
+
+    def without(self, *names: str) -> RiderModel:
+        """This model with the pathways of ``names`` removed (gains fixed at 0)."""
+        return self.fix(**{n: 0.0 for n in names})
+
+    def fix(self, **values: float) -> RiderModel:
+        """This model with some gains held at given values."""
+        for name, value in values.items():
+            self._check_name(name)
+            require_finite(name, value, f"{self.kind} model")
+        fixed = dict(self.fixed)
+        fixed.update({k: float(v) for k, v in values.items()})
+        return replace(self, fixed=tuple((g, fixed[g]) for g in self.gain_names if g in fixed))
+
+    def with_internal_model(self, bicycle: BicycleModel | None) -> RiderModel:
+        """This model with a given internal model (None: perfect)."""
+        return replace(self, internal_model=bicycle)
+
+    def with_delays(self, delays: DelaySet) -> RiderModel:
+        if tuple(delays.channels) != tuple(self.channels):
+            raise BikeoptInputError("delays", delays.as_dict(), f"channels {self.channels}")
+        return replace(self, delays=delays)
+
+    def _check_name(self, name: str) -> None:
+        if name not in self.gain_names:
+            raise BikeoptInputError("gain", name, f"one of {self.gain_names}",
+                                    f"{self.kind} model")
+
+    def gain_vector(self, gains) -> np.ndarray:
+        """All gains in canonical order from a dict (fixed gains filled in) or a full sequence.
+
+        Parameters
+        ----------
+        gains : dict or sequence of float
+            A dict keyed by gain name (free gains required, fixed ones may be omitted) or a
+            sequence with one value per gain of :attr:`gain_names`.
+
+        Returns
+        -------
+        ndarray, shape (len(gain_names),)
+        """
+        where = f"{self.kind} model"
+        if isinstance(gains, dict):
+            for name in gains:
+                self._check_name(name)
+            values = dict(self.fixed)
+            values.update(gains)
+            missing = [g for g in self.gain_names if g not in values]
+            if missing:
+                raise BikeoptInputError("gains", sorted(gains), f"values for {missing}", where)
+            out = [values[g] for g in self.gain_names]
+        else:
+            out = list(gains)
+            if len(out) != len(self.gain_names):
+                raise BikeoptInputError("gains", out, f"{len(self.gain_names)} values in the "
+                                        f"order {', '.join(self.gain_names)}", where)
+        return np.array([require_finite(n, v, where) for n, v in
+                         zip(self.gain_names, out, strict=True)])
+
+    def gain_dict(self, vector) -> dict:
+        """Gains keyed by name from a full vector in canonical order."""
+        return dict(zip(self.gain_names, (float(v) for v in vector), strict=True))
+
+
+def _limits(names, steering=False):
+    bounds = tuple((n, *_LIMITS[n][0]) for n in names)
+    box = tuple((n, *(_STEERING_START.get(n, _LIMITS[n][1]) if steering else _LIMITS[n][1]))
+                for n in names)
+    return bounds, box
+
+
+def gain_name(channel: str) -> str:
+    """Name of the reflexive gain on a sensed channel (``T_delta`` -> ``K_Tdelta``)."""
+    return "K_" + channel.replace("_", "")
+
+
+def _lateral(kind: str, delays: DelaySet) -> RiderModel:
+    names = tuple(gain_name(c) for c in LATERAL_CHANNELS)
+    bounds, box = _limits(names)
+    return RiderModel(kind=kind, gain_names=names, channels=LATERAL_CHANNELS, delays=delays,
+                      bounds=bounds, start_box=box)
+
+
+def zero_delay() -> RiderModel:
+    """Six gains on undelayed signals (thesis 3.3.1, Table 3.2)."""
+    return _lateral("zero-delay", DelaySet.zero())
+
+
+def variable_delay(delays: DelaySet | None = None) -> RiderModel:
+    """Six gains on signals delayed per channel (thesis 3.3.2, Table 3.3)."""
+    return _lateral("variable-delay", delays or DelaySet.thesis())
+
+
+def vdrop(delays: DelaySet | None = None, internal_model: BicycleModel | None = None
+          ) -> RiderModel:
+    """Variable delay reafferent optimal predictor model (thesis 3.3.3, Table 3.4)."""
+    return replace(_lateral("vdrop", delays or DelaySet.thesis()), internal_model=internal_model)
+
+
+def dop(delays: DelaySet | None = None, internal_model: BicycleModel | None = None
+        ) -> RiderModel:
+    """The adapted discrete optimal predictor without Smith correction (thesis Fig. 3.17)."""
+    return replace(_lateral("dop", delays or DelaySet.thesis()), internal_model=internal_model)
+
+
+def cocontraction(delays: DelaySet | None = None) -> RiderModel:
+    """Chapter 4: five delayed reflexive gains plus undelayed intrinsic stiffness and damping."""
+    names = ("K_phidot", "K_deltadot", "K_phi", "K_delta", "K_Tdelta", "K_int_deltadot",
+             "K_int_delta")
+    bounds, box = _limits(names, steering=True)
+    return RiderModel(kind="cocontraction", gain_names=names, channels=STEERING_CHANNELS,
+                      delays=delays or DelaySet.thesis(STEERING_CHANNELS), bounds=bounds,
+                      start_box=box)
+
+
+FACTORIES = {"zero-delay": zero_delay, "variable-delay": variable_delay, "vdrop": vdrop,
+             "dop": dop, "cocontraction": cocontraction}
+
+
+def model(kind: str) -> RiderModel:
+    """A rider model by name (see :data:`KINDS`)."""
+    if kind not in FACTORIES:
+        raise BikeoptInputError("model", kind, f"one of {KINDS}")
+    return FACTORIES[kind]()
