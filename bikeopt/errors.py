@@ -40,6 +40,8 @@ class BikeoptInputError(BikeoptError, ValueError):
 
 
 def _short(value: Any) -> str:
+    if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:
+        value = value.item()  # numpy scalars print as plain numbers
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
 

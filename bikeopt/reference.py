@@ -14,7 +14,7 @@ from bikeopt.plant import discrete_plant
 from bikeopt.predictor import predict_literal
 
 
-def simulate_reference(loop: ClosedLoop, w, gains, remnant=None) -> np.ndarray:
+def simulate_reference(loop: ClosedLoop, w, gains, remnant=None, predictions: bool = False):
     """Simulate ``loop`` literally.
 
     Parameters
@@ -24,10 +24,16 @@ def simulate_reference(loop: ClosedLoop, w, gains, remnant=None) -> np.ndarray:
     gains : dict or sequence
     remnant : array_like, shape (N,), optional
 
+    predictions : bool
+        Also return what the rider feeds back: the predictor output ``p`` and the corrected
+        signals ``s`` (for models without a predictor, ``p`` is NaN).
+
     Returns
     -------
-    ndarray, shape (N, n_outputs)
+    out : ndarray, shape (N, n_outputs)
         Columns in the order of :attr:`ClosedLoop.output_names`.
+    p, s : ndarray, shape (N, n_channels)
+        Only with ``predictions=True``.
     """
     rider, p = loop.rider, loop.plant
     K = rider.gain_vector(gains)
@@ -40,7 +46,7 @@ def simulate_reference(loop: ClosedLoop, w, gains, remnant=None) -> np.ndarray:
     A_nm, B_nm = internal.A[-2:, -2:], internal.B[-2:, 0]
     x = np.zeros(p.A.shape[0])
     n_int = np.zeros(2)
-    Y, A_hist, P_hist, Tdot_hist, outs = [], [], [], [], []
+    Y, A_hist, P_hist, Tdot_hist, outs, S_hist = [], [], [], [], [], []
     for k in range(w.size):
         y = x[:nch].copy()
         if rider.intrinsic:
@@ -67,6 +73,7 @@ def simulate_reference(loop: ClosedLoop, w, gains, remnant=None) -> np.ndarray:
         else:
             s = m
         a = -K[:nch] @ s + r[k]
+        S_hist.append(s)
         A_hist.append(a)
         Tdot_hist.append(n_int[1])
         n_int = A_nm @ n_int + B_nm * a
@@ -74,4 +81,7 @@ def simulate_reference(loop: ClosedLoop, w, gains, remnant=None) -> np.ndarray:
         x = p.A @ x + p.B[:, 0] * a + p.H * w[k]
         if rider.intrinsic:
             x = x + p.B[:, 1] * T_int
-    return np.array(outs)
+    if not predictions:
+        return np.array(outs)
+    p_out = np.array(P_hist) if P_hist else np.full((w.size, nch), np.nan)
+    return np.array(outs), p_out, np.array(S_hist)

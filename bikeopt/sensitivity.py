@@ -75,3 +75,4 @@ def runner(structure: Structure, order: int) -> LoopRunner:
         f = ca.Function(f"step_{structure_key(structure)}", f.sx_in(), f.call(f.sx_in()),
                         f.name_in(), f.name_out())
     return LoopRunner(f)
+

@@ -14,7 +14,7 @@ import sys
 from bikeopt import __version__
 from bikeopt.errors import BikeoptError
 
-SUBCOMMANDS = ("eig",)
+SUBCOMMANDS = ("eig", "simulate", "figures")
 
 
 class _Parser(argparse.ArgumentParser):

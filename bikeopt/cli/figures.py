@@ -1,0 +1,19 @@
+"""``bikeopt figures closedloop``: the closed-loop figures with the thesis gains."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("figures", help="closed-loop figures (Figs. 3.15-3.17, 4.9)",
+                       description="Write the closed-loop figures with the thesis's gains.")
+    p.add_argument("topic", choices=["closedloop"])
+    p.add_argument("--out", default="results/figures", help="folder (default results/figures)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bikeopt.figures import closedloop_figures
+
+    for path in closedloop_figures(args.out):
+        print(f"wrote {path}")
+    return 0

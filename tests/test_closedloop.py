@@ -1,0 +1,234 @@
+"""The closed loop: stability with the thesis gains, predictor exactness, derivatives, forms."""
+
+import numpy as np
+import pytest
+
+from bikeopt import bicycle, riders
+from bikeopt.closedloop import ClosedLoop
+from bikeopt.errors import BikeoptInputError
+from bikeopt.plant import discrete_plant
+from bikeopt.predictor import predict_literal
+from bikeopt.reference import simulate_reference
+
+# Thesis Tables 3.2-3.4, haptics on with T_delta feedback, [K_phidot, K_deltadot, K_phi,
+# K_delta, K_psi, K_Tdelta] per speed [m/s].
+TABLE_3_2 = {2.8: [-77.17, 2.26, -164.88, 32.75, -63.22, 3.51],
+             3.6: [-109.94, 8.22, -248.47, 50.78, -132.13, 4.52],
+             4.7: [-92.50, 4.81, -183.03, 22.57, -165.42, 3.42],
+             5.7: [-83.90, 5.83, -166.08, 14.85, -186.77, 3.24]}
+TABLE_3_3 = {2.8: [-68.53, 2.09, -146.29, 22.18, -40.34, 3.52],
+             3.6: [-51.02, 2.50, -120.51, 16.58, -43.06, 3.42],
+             4.7: [-51.78, 2.75, -136.22, 3.21, -64.43, 3.70],
+             5.7: [-38.58, 1.13, -120.59, 0.00, -60.65, 4.27]}
+TABLE_3_4 = {2.8: [-111.62, 1.80, -248.74, 45.60, -94.18, 4.66],
+             3.6: [-94.83, 3.33, -249.80, 58.12, -125.36, 4.24],
+             4.7: [-120.38, 0.24, -249.40, 29.49, -222.31, 5.75],
+             5.7: [-83.24, 0.65, -169.81, 8.29, -185.36, 4.49]}
+TABLE_3_4_OFF_3_6 = [-97.15, 9.68, -249.84, 50.23, -119.20, 7.57]
+# Thesis Table 4.1 means: [K_phidot, K_deltadot, K_phi, K_delta, K_Tdelta, K_int_deltadot,
+# K_int_delta] per speed.
+TABLE_4_1 = {2.68: [-55.10, 1.66, -89.90, 6.60, -0.99, 10.14, 25.89],
+             3.68: [-37.16, 3.81, -48.48, 8.82, -1.04, 9.54, 30.19],
+             4.49: [-29.57, 4.27, -43.72, 12.13, -1.02, 8.97, 39.82],
+             5.63: [-23.72, 5.67, -37.68, 13.40, -1.00, 7.79, 52.89]}
+ON, OFF = bicycle.steer_by_wire("on"), bicycle.steer_by_wire("off")
+
+
+@pytest.mark.parametrize("make, table", [(riders.zero_delay, TABLE_3_2),
+                                         (riders.variable_delay, TABLE_3_3),
+                                         (riders.vdrop, TABLE_3_4)],
+                         ids=["zero-delay/3.2", "variable-delay/3.3", "vdrop/3.4"])
+def test_thesis_gains_stabilise_their_model(make, table):
+    for speed, gains in table.items():
+        assert ClosedLoop(ON, speed, make()).spectral_radius(gains) < 1.0, speed
+
+
+def test_vdrop_gains_without_predictor_are_unstable():
+    # The variable-delay model cannot use the Table 3.4 gains: the predictor is what makes them
+    # work (the acceptance of the closed-loop issue, thesis 3.3.3).
+    rho = {v: ClosedLoop(ON, v, riders.variable_delay()).spectral_radius(g)
+           for v, g in TABLE_3_4.items()}
+    assert all(rho[v] > 1.0 for v in (3.6, 4.7, 5.7)), rho
+
+
+def test_cocontraction_mean_gains_are_stable():
+    for speed, gains in TABLE_4_1.items():
+        loop = ClosedLoop(bicycle.steering_perturbation(), speed, riders.cocontraction())
+        assert loop.spectral_radius(gains) < 1.0, speed
+
+
+def test_unstable_loop_grows_in_simulation():
+    # The spectral radius is consistent with what a simulation does.
+    loop = ClosedLoop(ON, 5.7, riders.variable_delay())
+    w = np.zeros(4000)
+    w[10:30] = 50.0
+    phi = loop.simulate(w, TABLE_3_4[5.7])["phi"]
+    assert np.abs(phi[-500:]).max() > 100 * np.abs(phi[:500]).max()
+
+
+@pytest.mark.parametrize("kind", ["vdrop", "dop"])
+def test_perfect_predictor_is_exact_without_disturbance(kind):
+    # With a perfect internal model and w = 0 the prediction equals the current sensed signals
+    # after the first D steps, for any command history (CONVENTIONS.md, VDROP steps 1-3).
+    rng = np.random.default_rng(7)
+    p = discrete_plant(ON, 3.6)
+    steps = riders.model(kind).delays.steps(0.005)
+    D, n = max(steps), 160
+    a = rng.normal(scale=5.0, size=n)
+    x = np.zeros((n + 1, 7))
+    for k in range(n):
+        x[k + 1] = p.A @ x[k] + p.B[:, 0] * a[k]
+    for k in range(D, n):
+        pred = predict_literal(p.A, p.B[:, 0], steps, lambda i, lag, k=k: x[k - lag, i],
+                               lambda lag, k=k: a[k - lag], x[k - D, 6])
+        np.testing.assert_allclose(pred, x[k, :6], rtol=0, atol=1e-9 * np.abs(x).max())
+
+
+def _pulse(n, start=20, length=30, amplitude=80.0):
+    w = np.zeros(n)
+    w[start:start + length] = amplitude
+    return w
+
+
+CASES = {
+    "zero-delay": (ON, riders.zero_delay(), TABLE_3_2[3.6]),
+    "variable-delay": (ON, riders.variable_delay(), TABLE_3_3[3.6]),
+    "vdrop-on": (ON, riders.vdrop(), TABLE_3_4[3.6]),
+    "vdrop-off": (OFF, riders.vdrop(internal_model=ON), TABLE_3_4_OFF_3_6),
+    "dop-on": (ON, riders.dop(), TABLE_3_2[3.6]),
+    "dop-off": (OFF, riders.dop(internal_model=ON), TABLE_3_4_OFF_3_6),
+    "cocontraction": (bicycle.steering_perturbation(), riders.cocontraction(), TABLE_4_1[3.68]),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_casadi_simulation_matches_literal_loop(case):
+    bike, rider, gains = CASES[case]
+    speed = 3.68 if rider.intrinsic else 3.6
+    loop = ClosedLoop(bike, speed, rider)
+    rng = np.random.default_rng(3)
+    n = 500
+    w = _pulse(n, amplitude=5.0 if rider.intrinsic else 80.0)
+    remnant = rng.normal(scale=0.3, size=n)
+    sim = loop.simulate(w, gains, remnant)
+    fast = np.column_stack([sim[name] for name in loop.output_names])
+    slow = simulate_reference(loop, w, gains, remnant)
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-10 * np.abs(slow).max())
+
+
+@pytest.mark.parametrize("case", ["zero-delay", "variable-delay", "vdrop-on", "vdrop-off",
+                                  "cocontraction"])
+def test_output_derivatives_match_finite_differences(case):
+    bike, rider, gains = CASES[case]
+    speed = 3.68 if rider.intrinsic else 3.6
+    loop = ClosedLoop(bike, speed, rider)
+    n = 300
+    w = _pulse(n, amplitude=5.0 if rider.intrinsic else 80.0)
+    _, jac = loop.derivatives(w, gains, order=1)
+    K = np.array(gains, dtype=float)
+    for i in range(K.size):
+        h = 1e-4 * max(1.0, abs(K[i]))
+        up, down = K.copy(), K.copy()
+        up[i] += h
+        down[i] -= h
+        fd = (simulate_reference(loop, w, up) - simulate_reference(loop, w, down)) / (2 * h)
+        scale = np.abs(fd).max()
+        np.testing.assert_allclose(jac[:, :, i], fd, rtol=0, atol=1e-6 * scale,
+                                   err_msg=rider.gain_names[i])
+
+
+def test_second_derivatives_match_finite_differences_of_first():
+    bike, rider, gains = CASES["vdrop-on"]
+    loop = ClosedLoop(bike, 3.6, rider)
+    w = _pulse(300)
+    _, _, hess = loop.derivatives(w, gains, order=2)
+    K = np.array(gains, dtype=float)
+    for i in range(K.size):
+        h = 1e-4 * max(1.0, abs(K[i]))
+        up, down = K.copy(), K.copy()
+        up[i] += h
+        down[i] -= h
+        fd = (loop.derivatives(w, up)[1] - loop.derivatives(w, down)[1]) / (2 * h)
+        np.testing.assert_allclose(hess[:, :, :, i], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+
+
+def test_delay_free_form_equals_general_form():
+    # A perfect internal model given explicitly (a renamed copy of the plant) forces the general
+    # form with its 434-state delay lines; it must equal the 7-state exact form.
+    copy = ON.with_changes(name="copy of the plant")
+    exact = ClosedLoop(ON, 4.7, riders.vdrop())
+    general = ClosedLoop(ON, 4.7, riders.vdrop(internal_model=copy))
+    assert exact.structure.form == "delay-free" and general.structure.form == "general"
+    w = _pulse(800)
+    a, b = exact.simulate(w, TABLE_3_4[4.7]), general.simulate(w, TABLE_3_4[4.7])
+    for name in exact.output_names:
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-11 * np.abs(b[name]).max())
+    assert exact.spectral_radius(TABLE_3_4[4.7]) == pytest.approx(
+        general.spectral_radius(TABLE_3_4[4.7]), rel=1e-9)
+
+
+def test_removed_pathway_is_a_fixed_gain():
+    rider = riders.vdrop().without("K_Tdelta")
+    assert rider.free_gains == ("K_phidot", "K_deltadot", "K_phi", "K_delta", "K_psi")
+    loop = ClosedLoop(ON, 2.8, rider)
+    gains = dict(zip(rider.free_gains, TABLE_3_4[2.8][:5], strict=True))
+    full = dict(gains, K_Tdelta=0.0)
+    w = _pulse(300)
+    np.testing.assert_array_equal(loop.simulate(w, gains)["delta"],
+                                  ClosedLoop(ON, 2.8, riders.vdrop()).simulate(w, full)["delta"])
+
+
+def test_delay_must_be_whole_steps():
+    from bikeopt.delays import THESIS_DELAYS, DelaySet
+
+    delays = DelaySet.from_dict({**THESIS_DELAYS, "phidot": 0.052})
+    with pytest.raises(BikeoptInputError, match="delay of phidot = 0.052; expected a whole"):
+        ClosedLoop(ON, 3.6, riders.variable_delay(delays))
+
+
+def test_bad_gains_are_named():
+    loop = ClosedLoop(ON, 3.6, riders.vdrop())
+    with pytest.raises(BikeoptInputError, match="6 values in the order K_phidot"):
+        loop.simulate(np.zeros(10), [1.0, 2.0])
+    with pytest.raises(BikeoptInputError, match="gain = 'K_foo'"):
+        loop.simulate(np.zeros(10), {"K_foo": 1.0})
+    with pytest.raises(BikeoptInputError, match=r"w\[3\] = nan"):
+        loop.simulate(np.array([0, 0, 0, np.nan]), TABLE_3_4[3.6])
+
+
+def test_simulate_cli_writes_the_documented_csv(tmp_path, capsys):
+    from bikeopt.cli.main import main
+
+    out = tmp_path / "sim.csv"
+    assert main(["simulate", "--model", "vdrop", "--speed", "2.8",
+                 "--gains=-111.62,1.80,-248.74,45.60,-94.18,4.66", "--pulse", "100,0.2,0.5",
+                 "--duration", "3", "--out", str(out)]) == 0
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    assert data.dtype.names == ("time", "w", "phidot", "deltadot", "phi", "delta", "psi",
+                                "T_delta")
+    assert data.size == 600 and data["time"][1] == pytest.approx(0.005)
+    # w_k = A for START <= k dt < START + DURATION: steps 100..139.
+    assert np.flatnonzero(data["w"]).tolist() == list(range(100, 140))
+    loop = ClosedLoop(ON, 2.8, riders.vdrop())
+    ref = simulate_reference(loop, data["w"], TABLE_3_4[2.8])
+    np.testing.assert_allclose(data["delta"], ref[:, 3], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--model", "vdrop", "--gains=1,2"], "--gains"),
+    (["--model", "bogus", "--gains=1,2,3,4,5,6"], "--model"),
+    (["--model", "vdrop", "--gains=1,2,3,4,5,6", "--pulse", "1,2"], "--pulse"),
+])
+def test_simulate_cli_bad_arguments(argv, message, tmp_path, capsys):
+    from bikeopt.cli.main import main
+
+    base = ["simulate", "--speed", "3", "--duration", "1", "--out", str(tmp_path / "x.csv")]
+    if "--pulse" not in argv:
+        base += ["--pulse", "1,0.1,0"]
+    try:
+        code = main(base + argv)
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
