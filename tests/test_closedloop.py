@@ -84,6 +84,15 @@ def test_perfect_predictor_is_exact_without_disturbance(kind):
         np.testing.assert_allclose(pred, x[k, :6], rtol=0, atol=1e-9 * np.abs(x).max())
 
 
+def _central_difference(fun, K, i):
+    """Central difference of ``fun`` with respect to gain ``i``."""
+    h = 1e-4 * max(1.0, abs(K[i]))
+    up, down = K.copy(), K.copy()
+    up[i] += h
+    down[i] -= h
+    return (fun(up) - fun(down)) / (2 * h)
+
+
 def _pulse(n, start=20, length=30, amplitude=80.0):
     w = np.zeros(n)
     w[start:start + length] = amplitude
@@ -127,11 +136,7 @@ def test_output_derivatives_match_finite_differences(case):
     _, jac = loop.derivatives(w, gains, order=1)
     K = np.array(gains, dtype=float)
     for i in range(K.size):
-        h = 1e-4 * max(1.0, abs(K[i]))
-        up, down = K.copy(), K.copy()
-        up[i] += h
-        down[i] -= h
-        fd = (simulate_reference(loop, w, up) - simulate_reference(loop, w, down)) / (2 * h)
+        fd = _central_difference(lambda k: simulate_reference(loop, w, k), K, i)
         scale = np.abs(fd).max()
         np.testing.assert_allclose(jac[:, :, i], fd, rtol=0, atol=1e-6 * scale,
                                    err_msg=rider.gain_names[i])
@@ -144,11 +149,7 @@ def test_second_derivatives_match_finite_differences_of_first():
     _, _, hess = loop.derivatives(w, gains, order=2)
     K = np.array(gains, dtype=float)
     for i in range(K.size):
-        h = 1e-4 * max(1.0, abs(K[i]))
-        up, down = K.copy(), K.copy()
-        up[i] += h
-        down[i] -= h
-        fd = (loop.derivatives(w, up)[1] - loop.derivatives(w, down)[1]) / (2 * h)
+        fd = _central_difference(lambda k: loop.derivatives(w, k)[1], K, i)
         np.testing.assert_allclose(hess[:, :, :, i], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
 
 
