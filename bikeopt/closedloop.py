@@ -24,7 +24,7 @@ from bikeopt.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.plant import discrete_plant
 from bikeopt.predictor import disturbance_filter, segments
 from bikeopt.riders import RiderModel
-from bikeopt.sensitivity import pairs, runner
+from bikeopt.sensitivity import adjoint_runner, pairs, runner
 from bikeopt.stepmaps import Structure, step_map
 
 
@@ -51,14 +51,6 @@ class Simulation:
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
-
-
-def _causal_filter(taps: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``out[i, k] = sum_l taps[i, l] w[k - l]`` for every row of ``taps``, by FFT."""
-    from scipy.fft import irfft, next_fast_len, rfft
-
-    n = next_fast_len(w.size + taps.shape[1], real=True)
-    return irfft(rfft(taps, n, axis=1) * rfft(w, n), n, axis=1)[:, : w.size]
 
 
 class ClosedLoop:
@@ -101,6 +93,7 @@ class ClosedLoop:
         p = self.plant
         params = [p.A.ravel("F"), p.B.ravel("F"), p.H]
         self.disturbance_taps = None
+        self._tap_spectra = {}
         if delay_free and rider.predictor:
             self.disturbance_taps = disturbance_filter(p.A, p.H, steps,
                                                        smith=rider.predictor == "vdrop")
@@ -117,13 +110,15 @@ class ClosedLoop:
     def output_names(self) -> tuple:
         """Names of the simulated signals, in the order of the step map's outputs."""
         extra = ("T_ref", "T_int") if self.rider.intrinsic else ()
-        return tuple(self.rider.channels) + ("a",) + extra
+        fed_back = tuple(f"s_{c}" for c in self.rider.channels)
+        return tuple(self.rider.channels) + ("a",) + extra + fed_back
 
     @property
     def output_units(self) -> tuple:
         from bikeopt.delays import CHANNEL_UNITS
 
         units = {**CHANNEL_UNITS, "a": "N m", "T_ref": "N m", "T_int": "N m"}
+        units.update({f"s_{c}": u for c, u in CHANNEL_UNITS.items()})
         return tuple(units[n] for n in self.output_names)
 
     def step_function(self) -> ca.Function:
@@ -131,7 +126,7 @@ class ClosedLoop:
         return step_map(self.structure)
 
     def inputs(self, w, remnant=None) -> np.ndarray:
-        """Per-step input matrix ``U`` of the step map, shape (n_inputs, N)."""
+        """Per-step inputs of the step map, one row per step, shape (N, n_inputs)."""
         w = np.asarray(w, dtype=float)
         if w.ndim != 1 or w.size == 0:
             raise BikeoptInputError("w", f"array of shape {w.shape}", "a non-empty 1-D array")
@@ -142,14 +137,20 @@ class ClosedLoop:
         if r.shape != w.shape:
             raise BikeoptInputError("remnant", f"array of shape {r.shape}",
                                     f"the shape of w, {w.shape}")
-        rows = [w, r]
-        if self.structure.form == "delay-free":
-            nch = self.structure.n_channels
-            if self.disturbance_taps is None:
-                rows += [np.zeros_like(w)] * nch
-            else:
-                rows += list(_causal_filter(self.disturbance_taps, w))
-        return np.vstack(rows)
+        U = np.zeros((w.size, self.structure.n_inputs))
+        U[:, 0], U[:, 1] = w, r
+        if self.disturbance_taps is not None:
+            U[:, self.structure.e_offset:] = self._disturbance_error(w).T
+        return U
+
+    def _disturbance_error(self, w: np.ndarray) -> np.ndarray:
+        """``E[i, k] = sum_l taps[i, l] w[k - l]`` by FFT, tap spectra cached per length."""
+        from scipy.fft import irfft, next_fast_len, rfft
+
+        n = next_fast_len(w.size + self.disturbance_taps.shape[1], real=True)
+        if n not in self._tap_spectra:
+            self._tap_spectra[n] = rfft(self.disturbance_taps, n, axis=1)
+        return irfft(self._tap_spectra[n] * rfft(w, n), n, axis=1)[:, : w.size]
 
     def simulate(self, w, gains, remnant=None) -> Simulation:
         """Simulate from rest with disturbance ``w`` (one value per step) and ``gains``.
@@ -166,16 +167,16 @@ class ClosedLoop:
         K = self.rider.gain_vector(gains)
         U = self.inputs(w, remnant)
         out = self.run(U, K, order=0)
-        signals = {name: out[:, i].copy() for i, name in enumerate(self.output_names)}
-        return Simulation(time=self.dt * np.arange(U.shape[1]), w=U[0].copy(), signals=signals,
+        signals = {name: out[:, i] for i, name in enumerate(self.output_names)}
+        return Simulation(time=self.dt * np.arange(U.shape[0]), w=U[:, 0], signals=signals,
                           gains=self.rider.gain_dict(K))
 
     def run(self, U: np.ndarray, K: np.ndarray, order: int = 0) -> np.ndarray:
-        """Run the (augmented) step map from rest over inputs ``U`` (n_inputs, N).
+        """Run the (augmented) step map from rest over inputs ``U`` (N, n_inputs).
 
         Parameters
         ----------
-        U : ndarray, shape (n_inputs, N)
+        U : ndarray, shape (N, n_inputs)
             From :meth:`inputs`.
         K : ndarray, shape (n_gains,)
             All gains in canonical order.
@@ -189,7 +190,7 @@ class ClosedLoop:
             ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.sensitivity.pairs`).
         """
         run = runner(self.structure, order)
-        _, out = run(np.zeros(run.nz), U.T, K, self.P)
+        _, out = run(np.zeros(run.nz), U, K, self.P)
         return out
 
     def derivatives(self, w, gains, remnant=None, order: int = 1):
@@ -215,6 +216,42 @@ class ClosedLoop:
         for c, (i, j) in enumerate(pairs(ng)):
             hess[:, :, i, j] = hess[:, :, j, i] = flat[:, c]
         return out, jac, hess
+
+    def gradient(self, w, gains, output_gradient, remnant=None, out=None) -> np.ndarray:
+        """Gradient with respect to every gain of a cost on the outputs, by the adjoint method.
+
+        One backward pass of the transposed loop, whatever the number of gains (about the cost
+        of one simulation).
+
+        Parameters
+        ----------
+        w : array_like, shape (N,)
+        gains : dict or sequence
+        output_gradient : ndarray, shape (N, n_outputs)
+            Derivative of the cost with respect to every output at every step (columns of
+            :attr:`output_names`).
+        remnant : array_like, shape (N,), optional
+        out : ndarray, shape (N, n_outputs), optional
+            The nominal outputs at ``gains`` if already simulated (saves a run).
+
+        Returns
+        -------
+        ndarray, shape (n_gains,)
+        """
+        K = self.rider.gain_vector(gains)
+        if out is None:
+            out = self.run(self.inputs(w, remnant), K)
+        back = adjoint_runner(self.structure)
+        _, d_inj = back(np.zeros(back.nz), np.ascontiguousarray(output_gradient[::-1]), K,
+                        self.P)
+        d_inj = d_inj[::-1]
+        nch = self.structure.n_channels
+        sensed = out[:, -nch:]
+        grad = -(sensed.T @ d_inj[:, 0])
+        if self.rider.intrinsic:
+            # T_int = -(K_int_deltadot delta' + K_int_delta delta) + q
+            grad = np.concatenate([grad, [-(out[:, 1] @ d_inj[:, 1]), -(out[:, 3] @ d_inj[:, 1])]])
+        return grad
 
     def matrices(self, gains):
         """Dense closed-loop matrices of the step map at ``gains``.

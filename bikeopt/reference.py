@@ -77,7 +77,7 @@ def simulate_reference(loop: ClosedLoop, w, gains, remnant=None, predictions: bo
         A_hist.append(a)
         Tdot_hist.append(n_int[1])
         n_int = A_nm @ n_int + B_nm * a
-        outs.append([*y, a] + ([x[nch - 1], T_int] if rider.intrinsic else []))
+        outs.append([*y, a] + ([x[nch - 1], T_int] if rider.intrinsic else []) + list(s))
         x = p.A @ x + p.B[:, 0] * a + p.H * w[k]
         if rider.intrinsic:
             x = x + p.B[:, 1] * T_int

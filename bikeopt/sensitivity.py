@@ -76,3 +76,32 @@ def runner(structure: Structure, order: int) -> LoopRunner:
                         f.name_in(), f.name_out())
     return LoopRunner(f)
 
+
+
+@functools.lru_cache(maxsize=64)
+def adjoint_runner(structure: Structure) -> LoopRunner:
+    """The transposed loop, run backwards, for the gradient of any cost on the outputs.
+
+    For fixed gains the loop is linear, so its adjoint does not depend on the trajectory: with
+    ``g_k`` the derivative of the cost with respect to ``out_k``, the adjoint state obeys
+    ``lambda_k = f_z' lambda_{k+1} + h_z' g_k`` and the derivative of the cost with respect to
+    the injections ``[r_k(, q_k)]`` is ``f_v' lambda_{k+1} + h_v' g_k``. A gain multiplies a
+    signal of the nominal run where the injection enters (``a = -K s + r``,
+    ``T_int = -K_int x + q``), so ``dJ/dK_i = -sum_k s_{i,k} dJ/dr_k``.
+    The map is run over reversed steps with per-step input ``g_k``.
+    """
+    f = step_map(structure)
+    nz, nu, no = structure.n_state, structure.n_inputs, structure.n_outputs
+    n_inj = 2 if structure.intrinsic else 1
+    z, u = ca.SX.sym("z", nz), ca.SX.sym("u", nu)
+    K, P = ca.SX.sym("K", structure.n_gains), ca.SX.sym("P", structure.n_params)
+    lam, g = ca.SX.sym("lam", nz), ca.SX.sym("g", no)
+    zn, out = f(z, u, K, P)
+    scalar = ca.dot(lam, zn) + ca.dot(g, out)
+    d_z = ca.gradient(scalar, z)
+    d_v = ca.gradient(scalar, u)[1: 1 + n_inj]
+    # Linear loop: the derivatives hold no z or u; substituting zeros makes that explicit.
+    d_z, d_v = ca.substitute([d_z, d_v], [z, u], [ca.SX.zeros(nz), ca.SX.zeros(nu)])
+    fn = ca.Function(f"adj_{structure_key(structure)}", [lam, g, K, P], [d_z, d_v],
+                     ["z", "u", "K", "P"], ["z_next", "out"])
+    return LoopRunner(fn)

@@ -59,13 +59,20 @@ class Structure:
 
     @property
     def n_inputs(self) -> int:
-        """Per-step inputs: ``[w, remnant]`` plus ``E`` (one per channel) in the delay-free form."""
-        return 2 + (self.n_channels if self.form == "delay-free" else 0)
+        """Per-step inputs: ``[w, remnant]``, an intrinsic-torque injection ``q`` (cocontraction),
+        then ``E`` (one per channel) in the delay-free form."""
+        return self.e_offset + (self.n_channels if self.form == "delay-free" else 0)
+
+    @property
+    def e_offset(self) -> int:
+        """Index of the first ``E`` input."""
+        return 3 if self.intrinsic else 2
 
     @property
     def n_outputs(self) -> int:
-        """Per-step outputs: the sensed channels, ``a``, and for cocontraction ``T_ref, T_int``."""
-        return self.n_channels + 1 + (2 if self.intrinsic else 0)
+        """Per-step outputs: the sensed channels, ``a``, for cocontraction ``T_ref, T_int``, then
+        the signals the rider feeds back (``s``, one per channel)."""
+        return 2 * self.n_channels + 1 + (2 if self.intrinsic else 0)
 
     @property
     def history(self) -> tuple:
@@ -126,18 +133,19 @@ def step_map(s: Structure) -> ca.Function:
     Kref = K[:nch]
     if s.intrinsic:
         # K = [..reflexive.., K_int_deltadot, K_int_delta]; delta' is state 1, delta state 3.
-        T_int = -(K[nch] * x[1] + K[nch + 1] * x[3])
+        # q injects a torque where T_int acts: it gives the gradient by the adjoint method.
+        T_int = -(K[nch] * x[1] + K[nch + 1] * x[3]) + u[2]
     y = [x[i] for i in range(nch)]
     if s.intrinsic:
         y[nch - 1] = y[nch - 1] + T_int  # sensed torque is the total steer torque
 
     if s.form == "delay-free":
-        sensed = [y[i] - u[2 + i] for i in range(nch)]
+        sensed = [y[i] - u[s.e_offset + i] for i in range(nch)]
         a = -ca.dot(Kref, ca.vertcat(*sensed)) + r
         xn = ca.mtimes(A, x) + B[:, 0] * a + H * w
         if s.intrinsic:
             xn = xn + B[:, 1] * T_int
-        outs = y + [a] + ([x[nch - 1], T_int] if s.intrinsic else [])
+        outs = y + [a] + ([x[nch - 1], T_int] if s.intrinsic else []) + sensed
         return ca.Function("step", [z, u, K, P], [xn, ca.vertcat(*outs)],
                            ["z", "u", "K", "P"], ["z_next", "out"])
 
@@ -153,7 +161,6 @@ def step_map(s: Structure) -> ca.Function:
         return y[i] if lag == 0 else ybuf[i][lag - 1]
 
     meas = [y_at(i, d) for i, d in enumerate(s.steps)]
-    extra_next = []
     if s.predictor:
         nm = z[pos: pos + 2]
         pos += 2
@@ -204,7 +211,6 @@ def step_map(s: Structure) -> ca.Function:
         if s.predictor == "vdrop":
             for i, d in enumerate(s.steps):
                 parts += ([pred[i]] + pbuf[i][:-1]) if d else []
-    parts += extra_next
-    outs = y + [a] + ([x[nch - 1], T_int] if s.intrinsic else [])
+    outs = y + [a] + ([x[nch - 1], T_int] if s.intrinsic else []) + sensed
     return ca.Function("step", [z, u, K, P], [ca.vertcat(*parts), ca.vertcat(*outs)],
                        ["z", "u", "K", "P"], ["z_next", "out"])

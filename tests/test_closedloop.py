@@ -233,3 +233,31 @@ def test_simulate_cli_bad_arguments(argv, message, tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err
+
+
+@pytest.mark.parametrize("case", ["zero-delay", "variable-delay", "vdrop-on", "vdrop-off",
+                                  "cocontraction"])
+def test_adjoint_gradient_matches_finite_differences(case):
+    # Independent methods: the forward sensitivities (to rounding), and central differences of
+    # a weighted least-squares cost computed from the literal loop (to their truncation error).
+    bike, rider, gains = CASES[case]
+    speed = 3.68 if rider.intrinsic else 3.6
+    loop = ClosedLoop(bike, speed, rider)
+    n = 300
+    w = _pulse(n, amplitude=5.0 if rider.intrinsic else 80.0)
+    K = np.array(gains, dtype=float)
+    target = simulate_reference(loop, w, K * 1.1)
+    weights = np.zeros(len(loop.output_names))
+    weights[[2, 3, len(rider.channels) - 1]] = (1.0, 3.0, 0.01)
+
+    def cost(k):
+        e = simulate_reference(loop, w, k) - target
+        return np.sum(weights * e * e)
+
+    out = loop.run(loop.inputs(w), K)
+    grad = loop.gradient(w, K, 2 * weights * (out - target), out=out)
+    _, jac = loop.derivatives(w, K)
+    forward = np.einsum("ko,koi->i", 2 * weights * (out - target), jac)
+    np.testing.assert_allclose(grad, forward, rtol=1e-10, atol=1e-12 * np.abs(forward).max())
+    fd = np.array([_central_difference(cost, K, i) for i in range(K.size)])
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
