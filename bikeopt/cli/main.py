@@ -14,7 +14,7 @@ import sys
 from bikeopt import __version__
 from bikeopt.errors import BikeoptError
 
-SUBCOMMANDS = ("eig", "simulate", "figures")
+SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,80 @@
+"""``bikeopt data``: generate synthetic perturbation experiments and validate datasets."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("data", help="synthetic experiments; validate a dataset",
+                       description="Perturbation experiments as data (docs/data.md).")
+    cmds = p.add_subparsers(dest="data_command", required=True, metavar="ACTION",
+                            parser_class=type(p))
+
+    s = cmds.add_parser("synth", help="generate a synthetic dataset with ground truth",
+                        description="Generate synthetic lateral-pull (VDROP riders, Table 3.4) "
+                                    "or steering-pulse (cocontraction riders, Table 4.1) "
+                                    "experiments, deterministic from the seed.")
+    s.add_argument("--kind", required=True, choices=["lateral", "steering"])
+    s.add_argument("--riders", type=int, help="number of riders (default 20 lateral, "
+                   "14 steering)")
+    s.add_argument("--seed", type=int, help="root seed (default 1)")
+    s.add_argument("--out", required=True, metavar="DIR", help="dataset folder to create")
+    s.add_argument("--format", choices=["npy", "csv"], default="npy",
+                   help="run file format (default npy; csv is about 2.5x larger)")
+    s.add_argument("--duration", type=float, help="seconds per run (default 60)")
+    s.add_argument("--spread", type=float, help="inter-subject spread (default 0.1 relative "
+                   "for lateral, 1 x Table 4.1's SD for steering)")
+    s.add_argument("--remnant", type=float, metavar="STD", help="remnant standard deviation "
+                   "on the neural command [N m] (default 2 lateral, 1 steering)")
+    s.add_argument("--workers", type=int, help="processes (default: the cores, at most 4, "
+                   "from 4 riders on; the output does not depend on it)")
+    s.add_argument("--force", action="store_true", help="replace a dataset already in DIR")
+    s.set_defaults(func=run_synth)
+
+    c = cmds.add_parser("check", help="validate a dataset and print a summary",
+                        description="Validate every run of a dataset folder and print riders, "
+                                    "speeds, conditions, durations and perturbation counts.")
+    c.add_argument("dir", metavar="DIR", help="dataset folder (holding manifest.json)")
+    c.add_argument("--no-checksums", action="store_true",
+                   help="skip the SHA-256 check of files against the manifest")
+    c.set_defaults(func=run_check)
+
+
+def run_synth(args) -> int:
+    from bikeopt.data.synthetic import default_settings, synthesize
+    from bikeopt.errors import BikeoptInputError
+
+    changes = {}
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    if args.spread is not None:
+        changes["spread"] = args.spread
+    if args.remnant is not None:
+        changes["remnant_std"] = args.remnant
+    if args.workers is not None and args.workers < 1:
+        raise BikeoptInputError("--workers", args.workers, "an integer >= 1")
+    settings = default_settings(args.kind, riders=args.riders, seed=args.seed, **changes)
+    path = synthesize(settings, args.out, file_format=args.format, overwrite=args.force,
+                      workers=args.workers)
+    n_runs = settings.riders * len(settings.speeds) * len(settings.conditions)
+    print(f"wrote {n_runs} {settings.kind} runs ({settings.riders} riders, seed "
+          f"{settings.seed}) to {path}")
+    return 0
+
+
+def run_check(args) -> int:
+    from bikeopt.data.loader import check_dataset
+    from bikeopt.data.summary import summary_text
+
+    report = check_dataset(args.dir, verify_checksums=not args.no_checksums)
+    if report.dataset is not None and report.dataset.runs:
+        print(summary_text(report.dataset))
+    if report.ok:
+        print("OK: every run passed validation")
+        return 0
+    n = len(report.manifest.runs)
+    print(f"FAILED: {len(report.problems)} problem(s) in {n} run(s):", file=sys.stderr)
+    for _, message in report.problems:
+        print(f"  {message}", file=sys.stderr)
+    return 2

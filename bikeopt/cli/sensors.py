@@ -1,0 +1,165 @@
+"""``bikeopt sensors``: raw steer-by-wire logs to a dataset (thesis appendices A-C).
+
+Sub-commands: ``convert`` (raw folder -> dataset), ``calibrate`` (print the calibration),
+``figures`` (Figs. B.1, B.3, B.4, C.2, C.4 for one ride) and ``synth`` (a synthetic raw folder
+from demo rides or from a synthetic dataset's ground truth).
+"""
+
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sensors", help="raw steer-by-wire logs to states (appendices A-C)",
+                       description="Process the steer-by-wire bicycle's raw 1 kHz logs: IMU "
+                       "calibration, roll and heading estimation, rider torque; see "
+                       "docs/sensors.md.")
+    ss = p.add_subparsers(dest="sensors_command", required=True, metavar="SUBCOMMAND",
+                          parser_class=type(p))
+
+    c = ss.add_parser("convert", help="convert a raw folder into a dataset")
+    c.add_argument("raw_dir", metavar="RAW_DIR", help="folder with raw.json")
+    c.add_argument("--out", required=True, metavar="DATASET_DIR", help="dataset folder to write")
+    _estimator_options(c)
+    c.add_argument("--rate", type=float, metavar="HZ",
+                   help="output sample rate (default: the raw rate; e.g. 200)")
+    c.add_argument("--format", choices=["npy", "csv"], default="npy",
+                   help="run file format (default npy)")
+    c.add_argument("--force", action="store_true", help="replace an existing dataset")
+    c.set_defaults(func=run_convert)
+
+    k = ss.add_parser("calibrate", help="print the calibration of a raw folder")
+    k.add_argument("raw_dir", metavar="RAW_DIR")
+    k.add_argument("--json", action="store_true", help="print one JSON object")
+    k.set_defaults(func=run_calibrate)
+
+    f = ss.add_parser("figures", help="Figs. B.1, B.3, B.4, C.2, C.4 for one ride")
+    f.add_argument("raw_dir", metavar="RAW_DIR")
+    f.add_argument("--out", required=True, metavar="FIG_DIR", help="folder for the PNG files")
+    f.add_argument("--run", metavar="RUN_ID", help="ride to draw (default: the first)")
+    _estimator_options(f)
+    f.set_defaults(func=run_figures)
+
+    s = ss.add_parser("synth", help="write a synthetic raw folder with known ground truth")
+    s.add_argument("out", metavar="RAW_DIR", help="raw folder to write")
+    s.add_argument("--from-dataset", metavar="DATASET_DIR",
+                   help="make raw logs of this dataset's runs (its ground truth if it has one)")
+    s.add_argument("--rides", type=int, default=2, help="demo rides without --from-dataset "
+                   "(default 2)")
+    s.add_argument("--duration", type=float, default=30.0, help="demo ride length [s] "
+                   "(default 30)")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--no-magnetometer", action="store_true", help="logs without magnetometer")
+    s.add_argument("--force", action="store_true", help="replace an existing raw folder")
+    s.set_defaults(func=run_synth)
+
+
+def _estimator_options(p) -> None:
+    from bikeopt.sensors.pipeline import HEADING_METHODS, ROLL_METHODS
+
+    p.add_argument("--roll", choices=ROLL_METHODS, default="kalman",
+                   help="roll estimator (default kalman)")
+    p.add_argument("--heading", choices=HEADING_METHODS, default="auto",
+                   help="heading estimator (default auto: complementary with a magnetometer, "
+                   "else linear)")
+    p.add_argument("--steer", choices=["fork", "handlebar"], default="fork",
+                   help="encoder for delta (default fork)")
+    p.add_argument("--quiet", type=float, default=0.0, metavar="SECONDS",
+                   help="quiet window for runs whose raw.json entry gives none (default 0)")
+
+
+def _settings(args):
+    from bikeopt.errors import BikeoptInputError
+    from bikeopt.sensors.pipeline import Settings
+
+    if not args.quiet >= 0:
+        raise BikeoptInputError("--quiet", args.quiet, "a number of seconds >= 0")
+    return Settings(roll=args.roll, heading=args.heading, steer=args.steer,
+                    default_quiet=args.quiet)
+
+
+def run_convert(args) -> int:
+    from bikeopt.sensors import pipeline
+
+    settings = _settings(args)
+    path = pipeline.convert(args.raw_dir, args.out, settings, sample_rate=args.rate,
+                            file_format=args.format, overwrite=args.force,
+                            progress=lambda run_id: print(f"  converted {run_id}"))
+    print(f"dataset written to {path}")
+    return 0
+
+
+def _calibration_dict(cal) -> dict:
+    m = cal.misalignment
+    out = {"misalignment_rad": {"phi": m.phi, "theta": m.theta, "psi": m.psi,
+                                "inconsistency": m.inconsistency},
+           "R_IMU": m.matrix.tolist(),
+           "handlebar": {"inertia": cal.handlebar.inertia, "damping": cal.handlebar.damping,
+                         "source": cal.handlebar_source}}
+    if cal.hard_iron is not None:
+        out["hard_iron_uT"] = {"offset": list(cal.hard_iron.offset),
+                               "radius": cal.hard_iron.radius,
+                               "rms_residual": cal.hard_iron.rms_residual}
+    return out
+
+
+def run_calibrate(args) -> int:
+    from bikeopt.sensors import pipeline
+    from bikeopt.sensors.rawdir import read_raw_manifest
+
+    cal = pipeline.calibrate(read_raw_manifest(args.raw_dir))
+    d = _calibration_dict(cal)
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    m = d["misalignment_rad"]
+    print(f"IMU misalignment (A.3-A.5): phi_o = {m['phi']:.6f}, theta_o = {m['theta']:.6f}, "
+          f"psi_o = {m['psi']:.6f} rad")
+    print("R_IMU (A.6):")
+    for row in d["R_IMU"]:
+        print("  " + "  ".join(f"{v:10.6f}" for v in row))
+    if "hard_iron_uT" in d:
+        h = d["hard_iron_uT"]
+        print("hard iron (B.16): V = (" + ", ".join(f"{v:.3f}" for v in h["offset"])
+              + f") uT, |B| = {h['radius']:.3f} uT")
+    h = d["handlebar"]
+    print(f"handlebar (C.2): I_H = {h['inertia']:.5f} kg m^2, b_m = {h['damping']:.5f} "
+          f"N m s/rad ({h['source']})")
+    return 0
+
+
+def run_figures(args) -> int:
+    from bikeopt.plots.sensors import raw_folder_figures
+
+    for path in raw_folder_figures(args.raw_dir, args.out, args.run, _settings(args)):
+        print(f"  wrote {path}")
+    return 0
+
+
+def run_synth(args) -> int:
+    from bikeopt.errors import BikeoptInputError
+    from bikeopt.sensors import synthdir
+    from bikeopt.sensors.synthetic import SensorModel
+
+    model = SensorModel(magnetometer=not args.no_magnetometer)
+    if args.from_dataset:
+        from bikeopt.data import load_dataset
+
+        dataset = load_dataset(args.from_dataset)
+        if dataset.kind != "lateral":
+            raise BikeoptInputError("--from-dataset", dataset.kind, "a lateral dataset (raw "
+                                    "logs carry a lateral force transducer)")
+        rides = synthdir.truths_from_dataset(dataset)
+        source = args.from_dataset
+    else:
+        if args.rides < 1:
+            raise BikeoptInputError("--rides", args.rides, "at least 1")
+        if not args.duration >= 5:
+            raise BikeoptInputError("--duration", args.duration, "at least 5 s")
+        rides = synthdir.demo_rides(args.rides, args.seed, args.duration)
+        source = None
+    manifest = synthdir.write_synthetic_raw_dir(args.out, rides, seed=args.seed, model=model,
+                                                truth_source=source, overwrite=args.force)
+    print(f"raw folder with {len(manifest.runs)} rides written to {manifest.folder}")
+    return 0

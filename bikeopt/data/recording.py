@@ -1,0 +1,160 @@
+"""From a closed-loop simulation at 5 ms to a 1000 Hz recording, exactly consistent.
+
+The rider models run at ``dt = 5`` ms (CONVENTIONS.md). A synthetic run is made in three steps:
+
+1. the perturbation ``w`` and the remnant are sequences on the 5 ms grid, held over each step;
+2. the closed loop (:meth:`bikeopt.closedloop.ClosedLoop.simulate`) is run at 5 ms from rest,
+   which gives the plant state ``x_k`` and the inputs ``[a_k, (T_int,k,) w_k]`` of every step;
+3. the record at ``dt / up`` (1 ms) is the continuous plant between the steps with those inputs
+   held: ``x(t_k + j dt/up) = Phi_j x_k + Gamma_j u_k`` with ``(Phi_j, Gamma_j)`` the exact
+   zero-order-hold matrices over ``j dt/up`` (:func:`bikeopt.plant.zoh`). This equals running the
+   plant discretized at 1 ms (``Phi_1^j``), and every ``up``-th sample is the 5 ms simulation.
+
+The steering plant (chapter 4) has no heading state; heading is kinematic
+(eq. 3.3, ``psi' = (v delta + c delta') cos(lambda) / w``) and does not feed back, so the
+recording appends it as an extra state driven by the same inputs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from bikeopt import bicycle as bicycles
+from bikeopt import riders
+from bikeopt.closedloop import ClosedLoop
+from bikeopt.neuromuscular import NeuromuscularParameters, schwab2013
+from bikeopt.plant import continuous_plant, zoh
+
+DT = 0.005
+"""Simulation step [s] of the rider models."""
+
+
+def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
+    """The bicycle of a synthetic run: steer-by-wire with haptics on/off (lateral), or the
+    chapter-4 steering-perturbation variant (haptics on)."""
+    if kind == "lateral":
+        return bicycles.steer_by_wire("on" if condition == "haptics-on" else "off")
+    return bicycles.steering_perturbation()
+
+
+def rider_model(kind: str) -> riders.RiderModel:
+    """VDROP with a haptics-on internal model (lateral; the rider does not re-learn the
+    haptics-off bicycle, thesis 3.3.3), or the cocontraction model (steering)."""
+    if kind == "lateral":
+        return riders.vdrop(internal_model=bicycles.steer_by_wire("on"))
+    return riders.cocontraction()
+
+
+@dataclass(frozen=True, eq=False)
+class Loop:
+    """One run's closed loop at its gains, with its spectral radius (< 1: stable)."""
+
+    closed_loop: ClosedLoop
+    gains: dict
+    spectral_radius: float
+
+
+def make_loop(kind: str, condition: str, speed: float, gains: dict,
+              neuromuscular: NeuromuscularParameters | None = None) -> Loop:
+    """Build the closed loop of a run and measure its stability
+    (:meth:`ClosedLoop.spectral_radius`)."""
+    cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider_model(kind),
+                    neuromuscular=neuromuscular, dt=DT)
+    return Loop(closed_loop=cl, gains=dict(gains), spectral_radius=cl.spectral_radius(gains))
+
+
+def run_loop(loop: Loop, w: np.ndarray, remnant: np.ndarray):
+    """Simulate the loop from rest at 5 ms (:meth:`ClosedLoop.simulate`).
+
+    Parameters
+    ----------
+    loop : Loop
+    w, remnant : ndarray, shape (N,)
+        Disturbance [N or N m] and remnant on the neural command [N m], per step.
+
+    Returns
+    -------
+    x : ndarray, shape (N, n)
+        Plant state at every step (names: ``loop.closed_loop.plant.state_names``). The sensed
+        states are the simulation's outputs; the torque rate ``T'``, which is not sensed, comes
+        from the neuromuscular block alone (driven by ``a`` only, and stable, so re-running it
+        is exact to rounding).
+    outputs : dict of str -> ndarray, shape (N,)
+        The simulation's signals by name (:attr:`ClosedLoop.output_names`).
+    """
+    cl = loop.closed_loop
+    sim = cl.simulate(w, loop.gains, remnant=remnant)
+    out = {name: np.asarray(sim[name]) for name in cl.output_names}
+    p = cl.plant
+    names = p.state_names  # ..., T, T' (T_delta or T_ref: the neuromuscular output)
+    nm = slice(len(names) - 2, len(names))
+    # x_{k+1} = A x_k + b a_k, T'_k = [0 1] x_k: a second-order filter of a (with its delay).
+    num, den = signal.ss2tf(p.A[nm, nm], p.B[nm, :1], np.array([[0.0, 1.0]]), np.zeros((1, 1)))
+    rate = signal.lfilter(num[0], den, out["a"])
+    x = np.column_stack([out[n] for n in names[:-1]] + [rate])
+    return x, out
+
+
+def recording_plant(kind: str, condition: str, speed: float,
+                    neuromuscular: NeuromuscularParameters | None = None):
+    """Continuous plant of the recording: ``(A, G, state_names)`` with ``G`` the input matrix
+    of ``u = [a, (T_int,) w]``; the steering plant gets the kinematic heading appended."""
+    bike = plant_bicycle(kind, condition)
+    A, B, H, states, _ = continuous_plant(bike, speed, neuromuscular or schwab2013())
+    G = np.column_stack([B, H])
+    if bike.has_heading:
+        return A, G, tuple(states)
+    n = A.shape[0]
+    Aa = np.zeros((n + 1, n + 1))
+    Aa[:n, :n] = A
+    cl = math.cos(bike.steer_axis_tilt)
+    Aa[n, 1] = bike.trail * cl / bike.wheelbase   # delta'
+    Aa[n, 3] = speed * cl / bike.wheelbase        # delta
+    Ga = np.vstack([G, np.zeros((1, G.shape[1]))])
+    return Aa, Ga, tuple(states) + ("psi",)
+
+
+def heading_on_grid(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, dt: float
+                    ) -> np.ndarray:
+    """Heading of the augmented steering plant at the steps, from rest: shape (N,).
+
+    Heading has no dynamics of its own (its column of ``A`` is zero, so its ZOH diagonal is 1):
+    ``psi_{k+1} = psi_k + Phi[-1, :-1] x_k + Gamma[-1] u_k``.
+    """
+    Phi, Gam = zoh(A, G, dt)
+    increments = x @ Phi[-1, :-1] + u @ Gam[-1]
+    return np.concatenate(([0.0], np.cumsum(increments[:-1])))
+
+
+def fine_states(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, dt: float,
+                up: int) -> np.ndarray:
+    """Plant states on the fine grid ``dt / up`` between the steps, inputs held.
+
+    Parameters
+    ----------
+    A, G : ndarray
+        Continuous plant ``x' = A x + G u``.
+    x : ndarray, shape (N, n)
+        States at the steps ``t_k = k dt``.
+    u : ndarray, shape (N, m)
+        Inputs held over each step.
+    dt : float
+    up : int
+        Fine samples per step.
+
+    Returns
+    -------
+    ndarray, shape (N * up, n)
+        Row ``k * up + j`` is the state at ``t_k + j dt / up`` (row ``k * up`` is ``x[k]``).
+    """
+    n_steps, n = x.shape
+    out = np.empty((n_steps, up, n))
+    out[:, 0] = x
+    for j in range(1, up):
+        Phi, Gam = zoh(A, G, j * dt / up)
+        out[:, j] = x @ Phi.T + u @ Gam.T
+    return out.reshape(n_steps * up, n)

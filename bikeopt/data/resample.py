@@ -1,0 +1,107 @@
+"""Resampling with anti-alias filtering (1000 Hz recordings -> the fits' 200 Hz).
+
+The filter is a linear-phase FIR designed by the Kaiser window method
+(:func:`scipy.signal.kaiserord`, :func:`scipy.signal.firwin`): pass band up to 80 % of the
+output Nyquist frequency, stop band from the output Nyquist frequency on, 80 dB attenuation
+(1000 -> 200 Hz: flat to 80 Hz within 1e-4, below -80 dB from 100 Hz; 253 taps). It is
+applied by polyphase filtering (:func:`scipy.signal.resample_poly`), which removes the filter's
+delay, so the result has zero phase: output sample ``i`` sits at the input time of sample
+``i * down / up``. The ends are extended by point reflection (``padtype="antireflect"``, the odd
+extension ``filtfilt`` uses), which keeps value and slope continuous, so a band-limited signal
+is reproduced to about 1e-4 of its peak even at the first and last samples.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+from functools import lru_cache
+
+import numpy as np
+from scipy import signal
+
+from bikeopt.errors import BikeoptInputError
+
+PASS_FRACTION = 0.8
+"""Pass-band edge as a fraction of the output Nyquist frequency."""
+ATTENUATION_DB = 80.0
+"""Stop-band attenuation (and pass-band ripple 10^(-80/20) = 1e-4)."""
+
+
+def rational_ratio(rate_in: float, rate_out: float) -> tuple[int, int]:
+    """``(up, down)`` with ``rate_out / rate_in = up / down`` exactly (to 1e-9), both <= 1000."""
+    for name, rate in (("rate_in", rate_in), ("rate_out", rate_out)):
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise BikeoptInputError(name, rate, "a sample rate > 0 Hz", "resample")
+    frac = Fraction(rate_out / rate_in).limit_denominator(1000)
+    if abs(frac.numerator / frac.denominator - rate_out / rate_in) > 1e-9 * rate_out / rate_in \
+            or frac.numerator > 1000:
+        raise BikeoptInputError("rate_out", rate_out, f"a rate whose ratio to {rate_in} Hz is a "
+                                "fraction up/down with up, down <= 1000", "resample")
+    return frac.numerator, frac.denominator
+
+
+@lru_cache(maxsize=16)
+def antialias_filter(up: int, down: int) -> np.ndarray:
+    """FIR taps (at the up-sampled rate, unit DC gain) of the anti-alias filter.
+
+    Frequencies are normalised to the up-sampled rate; the output Nyquist frequency is
+    ``1 / (2 max(up, down))`` of it.
+    """
+    nyquist_out = 0.5 / max(up, down)  # in cycles per up-sampled sample
+    width = (1.0 - PASS_FRACTION) * nyquist_out
+    numtaps, beta = signal.kaiserord(ATTENUATION_DB, width / 0.5)
+    numtaps |= 1  # odd, so the filter is symmetric about a whole sample (zero phase)
+    cutoff = (1.0 + PASS_FRACTION) / 2 * nyquist_out
+    taps = signal.firwin(numtaps, cutoff / 0.5, window=("kaiser", beta))
+    taps.setflags(write=False)
+    return taps
+
+
+def resample(x, rate_in: float, rate_out: float, axis: int = -1) -> np.ndarray:
+    """Resample ``x`` from ``rate_in`` to ``rate_out`` [Hz] with anti-alias filtering.
+
+    Parameters
+    ----------
+    x : array_like
+        Samples; resampled along ``axis``.
+    rate_in, rate_out : float
+        Sample rates [Hz]; their ratio must be a fraction ``up/down`` (both <= 1000).
+    axis : int
+
+    Returns
+    -------
+    ndarray
+        ``ceil(n * up / down)`` samples along ``axis``; sample ``i`` at input time
+        ``t0 + i / rate_out``.
+    """
+    up, down = rational_ratio(rate_in, rate_out)
+    x = np.asarray(x, dtype=float)
+    if up == down:
+        return x.copy()
+    taps = antialias_filter(up, down)
+    if x.shape[axis] < 2:
+        raise BikeoptInputError("samples", x.shape[axis], "at least 2 to resample", "resample")
+    return signal.resample_poly(x, up, down, axis=axis, window=np.array(taps),
+                                padtype="antireflect")
+
+
+def resample_time(time: np.ndarray, rate_in: float, rate_out: float) -> np.ndarray:
+    """Times [s] of :func:`resample`'s output: the same start ``t0``.
+
+    For a whole-number decimation these are exactly every ``down``-th input time.
+    """
+    up, down = rational_ratio(rate_in, rate_out)
+    n_out = -(-time.shape[0] * up // down)
+    if up == 1:
+        return np.array(time[::down][:n_out])
+    return time[0] + np.arange(n_out) / rate_out
+
+
+def resample_run(run, rate_out: float):
+    """A :class:`~bikeopt.data.format.Run` resampled to ``rate_out`` [Hz] (every signal)."""
+    names = tuple(run.signals)
+    stacked = resample(np.vstack([run.signals[n] for n in names]), run.sample_rate, rate_out,
+                       axis=1)
+    time = resample_time(run.time, run.sample_rate, rate_out)
+    return run.with_signals(time, dict(zip(names, stacked, strict=True)), float(rate_out))

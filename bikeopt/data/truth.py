@@ -1,0 +1,57 @@
+"""Ground truth of a synthetic dataset: the gains of every run and its noise-free signals.
+
+``truth.json`` (parsed into ``Dataset.truth``) holds the generator settings, seed, noise levels,
+model description, riders and, per run, ``gains``, ``pulses`` and ``spectral_radius``;
+``truth/<run_id>.npy`` holds the run's noise-free signals on the 5 ms simulation grid
+(``time, w, remnant, phidot, deltadot, phi, delta, psi, T_delta, a`` and, for steering,
+``T_ref, T_int``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+
+import numpy as np
+
+from bikeopt.data.format import Dataset
+from bikeopt.errors import BikeoptInputError
+
+
+def _run_truth(dataset: Dataset, run_id: str, key: str):
+    if not dataset.truth:
+        raise BikeoptInputError("truth", None, "a dataset with ground truth (a synthetic one)",
+                                str(dataset.path))
+    table = dataset.truth.get(key, {})
+    if run_id not in table:
+        raise BikeoptInputError("run_id", run_id, "a run listed in the ground truth",
+                                str(dataset.path))
+    return table[run_id]
+
+
+def truth_gains(dataset: Dataset, run_id: str) -> dict[str, float]:
+    """The gains that generated run ``run_id``, in the rider model's canonical order."""
+    gains = _run_truth(dataset, run_id, "runs")["gains"]
+    order = dataset.truth["model"]["gain_names"]
+    return {name: float(gains[name]) for name in order}
+
+
+def truth_signals(dataset: Dataset, run_id: str) -> dict[str, np.ndarray]:
+    """Noise-free signals of run ``run_id`` on the 5 ms grid (checked against the SHA-256
+    that truth.json lists, if it lists one).
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N_5ms,)
+    """
+    info = _run_truth(dataset, run_id, "signals")
+    path = dataset.path / info["file"]
+    if not path.is_file():
+        raise BikeoptInputError("file", info["file"], f"an existing truth file ({path})",
+                                str(dataset.path / "truth.json"))
+    data = path.read_bytes()
+    if info.get("sha256") is not None and hashlib.sha256(data).hexdigest() != info["sha256"]:
+        raise BikeoptInputError("sha256", str(path), "the checksum listed in truth.json "
+                                "(the file changed after it was written)")
+    table = np.load(io.BytesIO(data), allow_pickle=False)
+    return {name: np.ascontiguousarray(table[name]) for name in table.dtype.names}

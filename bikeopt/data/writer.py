@@ -1,0 +1,195 @@
+"""Write datasets: run files, ground truth and the manifest, each file atomically.
+
+Every file is written to a temporary name and moved into place with :func:`os.replace`, and the
+manifest is written last: a generation that is killed half-way leaves a folder without a
+manifest (or with the previous manifest removed first), never a dataset that looks complete.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+from bikeopt.data.format import COLUMNS, FORMAT_NAME, Run, units_for
+from bikeopt.data.manifest import MANIFEST, Manifest, RunEntry
+from bikeopt.data.runfiles import encode_run
+from bikeopt.errors import BikeoptInputError
+
+TRUTH = "truth.json"
+TRUTH_DIR = "truth"
+FILE_FORMATS = ("npy", "csv")
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def dumps_json(obj) -> bytes:
+    """Canonical JSON bytes (sorted keys, no NaN): the same object gives the same bytes."""
+    return (json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n").encode("utf-8")
+
+
+def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict | None = None,
+              truth_order: tuple | None = None) -> tuple[RunEntry, dict | None]:
+    """Write ``runs/<run_id><suffix>`` (and ``truth/<run_id>.npy``) atomically.
+
+    Returns
+    -------
+    entry : RunEntry
+        The manifest entry, with the file's SHA-256.
+    truth_info : dict or None
+        ``{"file", "sha256"}`` of the truth file, if one was written.
+    """
+    folder = Path(folder)
+    columns = {"time": run.time, **run.signals}
+    data = encode_run(columns, COLUMNS, suffix)
+    rel = f"runs/{run.run_id}{suffix}"
+    write_atomic(folder / rel, data)
+    entry = RunEntry(file=rel, n_samples=run.n_samples,
+                     sha256=hashlib.sha256(data).hexdigest(), **run.metadata())
+    truth_info = None
+    if truth_signals is not None:
+        order = tuple(truth_order or truth_signals)
+        tdata = encode_run(truth_signals, order, ".npy")
+        trel = f"{TRUTH_DIR}/{run.run_id}.npy"
+        write_atomic(folder / trel, tdata)
+        truth_info = {"file": trel, "sha256": hashlib.sha256(tdata).hexdigest()}
+    return entry, truth_info
+
+
+class DatasetWriter:
+    """Write a dataset run by run (so a large one never has to be held in memory).
+
+    Parameters
+    ----------
+    path : str or Path
+        Dataset folder (created).
+    kind : {"lateral", "steering"}
+    sample_rate : float
+        [Hz], of every run.
+    file_format : {"npy", "csv"}
+        Run file format (docs/data.md); CSV for small sets and exchange, npy for large ones.
+    overwrite : bool
+        Replace an existing dataset in ``path`` (its manifest is removed first). Without it,
+        a folder that already holds a manifest is an error.
+
+    Use :meth:`add` for each run, then :meth:`close` (which writes truth and manifest).
+    """
+
+    def __init__(self, path, kind: str, sample_rate: float, file_format: str = "npy",
+                 overwrite: bool = False):
+        if file_format not in FILE_FORMATS:
+            raise BikeoptInputError("file_format", file_format, f"one of {list(FILE_FORMATS)}")
+        self.path = Path(path)
+        self.kind = kind
+        self.sample_rate = float(sample_rate)
+        self.suffix = "." + file_format
+        self.entries: list[RunEntry] = []
+        self.truth_runs: dict[str, dict] = {}
+        units_for(kind)  # unknown kinds fail here, before anything is written
+        manifest = self.path / MANIFEST
+        if manifest.exists():
+            if not overwrite:
+                raise BikeoptInputError("path", str(self.path), "a folder without a dataset "
+                                        "(or pass overwrite=True / --force)")
+            manifest.unlink()
+            for sub in ("runs", TRUTH_DIR):
+                shutil.rmtree(self.path / sub, ignore_errors=True)
+            (self.path / TRUTH).unlink(missing_ok=True)
+        self.path.mkdir(parents=True, exist_ok=True)
+
+    def add(self, run: Run, truth_signals: dict | None = None,
+            truth_order: tuple | None = None) -> RunEntry:
+        """Write one run file (and its noise-free truth signals, if given).
+
+        Parameters
+        ----------
+        run : Run
+        truth_signals : dict of str to ndarray, optional
+            Noise-free signals and inputs of the run, written to ``truth/<run_id>.npy``.
+        truth_order : tuple of str, optional
+            Field order of the truth file (default: the dict's order).
+        """
+        if run.perturbation != self.kind or run.sample_rate != self.sample_rate:
+            raise BikeoptInputError(f"run {run.run_id!r}", (run.perturbation, run.sample_rate),
+                                    f"({self.kind!r}, {self.sample_rate}) like the dataset")
+        entry, truth_info = write_run(self.path, run, self.suffix, truth_signals, truth_order)
+        self.add_written(entry, truth_info)
+        return entry
+
+    def add_written(self, entry: RunEntry, truth_info: dict | None = None) -> None:
+        """Record a run whose files :func:`write_run` already wrote (e.g. in a worker process)."""
+        self.entries.append(entry)
+        if truth_info is not None:
+            self.truth_runs[entry.run_id] = truth_info
+
+    def close(self, truth: dict | None = None, description: str = "",
+              generator: dict | None = None) -> Manifest:
+        """Write ``truth.json`` (if ``truth`` is given) and then the manifest.
+
+        The truth's ``signals`` key is filled with the truth file of each run.
+        """
+        if not self.entries:
+            raise BikeoptInputError("runs", 0, "at least one run before close()", str(self.path))
+        truth_name = None
+        if truth is not None:
+            truth = dict(truth, format=FORMAT_NAME + "-truth",
+                         signals={k: self.truth_runs[k] for k in sorted(self.truth_runs)})
+            write_atomic(self.path / TRUTH, dumps_json(truth))
+            truth_name = TRUTH
+        units = units_for(self.kind)
+        manifest = Manifest(kind=self.kind, sample_rate=self.sample_rate,
+                            channels=tuple((c, units[c]) for c in COLUMNS),
+                            runs=tuple(self.entries), truth=truth_name,
+                            description=description, generator=generator)
+        write_atomic(self.path / MANIFEST, manifest.dumps().encode("utf-8"))
+        return manifest
+
+
+def write_dataset(path, runs, *, kind: str | None = None, file_format: str = "npy",
+                  truth: dict | None = None, description: str = "",
+                  overwrite: bool = False) -> Path:
+    """Write ``runs`` (a :class:`~bikeopt.data.format.Dataset` or runs) as a dataset folder.
+
+    Parameters
+    ----------
+    path : str or Path
+        Folder to create.
+    runs : Dataset or iterable of Run
+        All with the same perturbation kind and sample rate.
+    kind : str, optional
+        Default: the dataset's kind or the first run's perturbation.
+    file_format : {"npy", "csv"}
+    truth : dict, optional
+        Ground truth to write as ``truth.json`` (a loaded dataset's own truth is not copied
+        unless given here).
+    description : str
+    overwrite : bool
+
+    Returns
+    -------
+    Path
+        The dataset folder.
+    """
+    runs = tuple(runs.runs if hasattr(runs, "runs") else runs)
+    if not runs:
+        raise BikeoptInputError("runs", 0, "at least one run to write", str(path))
+    kind = kind or runs[0].perturbation
+    writer = DatasetWriter(path, kind, runs[0].sample_rate, file_format, overwrite)
+    for run in runs:
+        writer.add(run)
+    writer.close(truth=truth, description=description)
+    return Path(path)

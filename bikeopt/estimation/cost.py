@@ -1,0 +1,202 @@
+"""The gray-box cost of thesis eq. 3.12 / 4.1 with its exact gradient and Hessian.
+
+``V_N(theta) = 1/N sum_runs sum_k sum_terms weight (yhat - y)^2 / scale^2`` for fit terms and
+``weight yhat^2 / scale^2`` for the torque-effort term, ``N`` the number of samples over all
+runs. Every run is simulated from rest with its own disturbance. The gradient comes from one
+adjoint pass per run, the Hessian from second-order forward sensitivities; both are exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bikeopt.closedloop import ClosedLoop
+from bikeopt.errors import BikeoptInputError
+from bikeopt.sensitivity import pairs
+
+DIVERGED = 1e6
+"""Outputs larger than this (rad, N m) mean the trial gains destabilised the loop."""
+
+
+@dataclass(frozen=True)
+class CostTerm:
+    """One term of the cost.
+
+    Attributes
+    ----------
+    channel : str
+        Output name (``delta``, ``psi``, ``phi``, ``T_delta``).
+    weight : float
+        Weight [-].
+    scale : float
+        Largest allowable value ``ybar`` [rad or N m].
+    kind : {"fit", "effort"}
+        ``fit``: ``(yhat - y)^2``; ``effort``: ``yhat^2`` (the simulated signal itself).
+    """
+
+    channel: str
+    weight: float
+    scale: float
+    kind: str = "fit"
+
+    def __post_init__(self):
+        if self.kind not in ("fit", "effort"):
+            raise BikeoptInputError("cost term kind", self.kind, "'fit' or 'effort'")
+        if not self.scale > 0:
+            raise BikeoptInputError(f"scale of {self.channel}", self.scale, "a scale > 0")
+        if not self.weight >= 0:
+            raise BikeoptInputError(f"weight of {self.channel}", self.weight, "a weight >= 0")
+
+
+LATERAL_COST = (CostTerm("delta", 0.8, 0.4), CostTerm("psi", 0.16, 0.4),
+                CostTerm("T_delta", 0.04, 10.0, "effort"))
+"""Thesis eq. 3.12."""
+
+STEERING_COST = (CostTerm("delta", 0.16, 0.4), CostTerm("phi", 0.8, 0.4),
+                 CostTerm("T_delta", 0.04, 10.0, "effort"))
+"""Thesis eq. 4.1."""
+
+
+@dataclass(frozen=True, eq=False)
+class FitRun:
+    """The data of one run for the fit, on the loop's time grid.
+
+    Attributes
+    ----------
+    run_id : str
+    w : ndarray, shape (N,)
+        Measured disturbance [N or N m].
+    targets : dict of str -> ndarray, shape (N,)
+        Non-parametric (or measured) outputs to fit, by channel.
+    """
+
+    run_id: str
+    w: np.ndarray
+    targets: dict
+
+
+class GrayBoxCost:
+    """``V_N`` over several runs as a function of the free gains.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    runs : sequence of FitRun
+    terms : sequence of CostTerm
+    free : sequence of str
+        Names of the free gains (the decision variables, in this order); the others keep the
+        rider model's fixed values.
+    """
+
+    def __init__(self, loop: ClosedLoop, runs, terms, free):
+        self.loop, self.runs, self.terms = loop, tuple(runs), tuple(terms)
+        self.free = tuple(free)
+        names = loop.output_names
+        for t in self.terms:
+            if t.channel not in names:
+                raise BikeoptInputError("cost channel", t.channel, f"one of {names[:7]}")
+            for r in self.runs:
+                if t.kind == "fit" and t.channel not in r.targets:
+                    raise BikeoptInputError(f"targets of run {r.run_id}", sorted(r.targets),
+                                            f"a target for {t.channel}")
+        self._col = [names.index(t.channel) for t in self.terms]
+        self._idx = [loop.rider.gain_names.index(g) for g in self.free]
+        self.n_samples = sum(r.w.size for r in self.runs)
+        self._inputs = [loop.inputs(r.w) for r in self.runs]
+        self.evaluations = {"value": 0, "gradient": 0, "hessian": 0}
+        self._last = None
+
+    def full_gains(self, theta) -> np.ndarray:
+        """All gains of the model with the free ones set to ``theta``."""
+        K = self.loop.rider.gain_vector({g: 0.0 for g in self.loop.rider.free_gains})
+        K[self._idx] = theta
+        return K
+
+    def _residuals(self, run_index, out):
+        """Per term: ``(sqrt-weight-scaled residual, column)``."""
+        r = self.runs[run_index]
+        res = []
+        for t, col in zip(self.terms, self._col, strict=True):
+            target = r.targets[t.channel] if t.kind == "fit" else 0.0
+            res.append((out[:, col] - target) / t.scale)
+        return res
+
+    def _simulate(self, theta):
+        key = tuple(np.asarray(theta, dtype=float))
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        K = self.full_gains(theta)
+        outs = [self.loop.run(U, K) for U in self._inputs]
+        self._last = (key, outs)
+        return outs
+
+    @staticmethod
+    def _diverged(out) -> bool:
+        return not np.all(np.isfinite(out)) or np.abs(out[:, :7]).max() > DIVERGED
+
+    def value(self, theta) -> float:
+        """``V_N(theta)``; NaN when the loop diverges (IPOPT then shortens its step)."""
+        self.evaluations["value"] += 1
+        total = 0.0
+        for i, out in enumerate(self._simulate(theta)):
+            if self._diverged(out):
+                return float("nan")
+            for t, e in zip(self.terms, self._residuals(i, out), strict=True):
+                total += t.weight * float(e @ e)
+        return total / self.n_samples
+
+    def gradient(self, theta) -> np.ndarray:
+        """Exact ``dV_N/dtheta`` by the adjoint method."""
+        self.evaluations["gradient"] += 1
+        K = self.full_gains(theta)
+        grad = np.zeros(len(K))
+        for i, out in enumerate(self._simulate(theta)):
+            if self._diverged(out):
+                return np.full(len(self.free), np.nan)
+            d_out = np.zeros_like(out)
+            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
+                d_out[:, col] += 2.0 * t.weight * e / t.scale / self.n_samples
+            grad += self.loop.gradient(self.runs[i].w, K, d_out, out=out)
+        return grad[self._idx]
+
+    def hessian(self, theta) -> np.ndarray:
+        """Exact ``d2V_N/dtheta2`` from second-order sensitivities."""
+        self.evaluations["hessian"] += 1
+        K = self.full_gains(theta)
+        ng, no = len(K), len(self.loop.output_names)
+        n = len(self.free)
+        pair_index = {p: c for c, p in enumerate(pairs(ng))}
+        H = np.zeros((ng, ng))
+        for i, U in enumerate(self._inputs):
+            raw = self.loop.run(U, K, order=2)
+            out = raw[:, :no]
+            if self._diverged(out):
+                return np.full((n, n), np.nan)
+            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
+                J = raw[:, no * (1 + np.arange(ng)) + col] / t.scale
+                second = e @ raw[:, no * (1 + ng + np.arange(len(pair_index))) + col] / t.scale
+                c = 2.0 * t.weight / self.n_samples
+                H += c * (J.T @ J)
+                for (a, b), k in pair_index.items():
+                    H[a, b] += c * second[k]
+                    if a != b:
+                        H[b, a] += c * second[k]
+        return H[np.ix_(self._idx, self._idx)]
+
+    def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked weighted residuals ``r`` and their Jacobian, with ``V_N = r'r / N``."""
+        K = self.full_gains(theta)
+        rs, Js = [], []
+        for i, r in enumerate(self.runs):
+            out, jac = self.loop.derivatives(r.w, K, order=1)
+            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
+                s = np.sqrt(t.weight)
+                rs.append(s * e)
+                Js.append(s * jac[:, col, :][:, self._idx] / t.scale)
+        return np.concatenate(rs), np.vstack(Js)
+
+    def outputs(self, theta) -> list[np.ndarray]:
+        """Simulated outputs of every run at ``theta``, shape (N, n_outputs) each."""
+        return self._simulate(theta)

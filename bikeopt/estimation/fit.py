@@ -1,0 +1,93 @@
+"""Fit a problem: IPOPT multistart with exact derivatives, then CVs from the exact Hessian."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from bikeopt.estimation.cost import GrayBoxCost
+from bikeopt.estimation.multistart import bounds, multistart
+from bikeopt.estimation.problem import IdentificationProblem
+from bikeopt.estimation.result import FitResult, versions
+from bikeopt.uncertainty import covariances
+
+COST_ATOL = 1e-14
+"""Absolute slack when counting starts at the best cost (noise-free optima are ~1e-16)."""
+
+
+def vaf_energy(runs, outputs, names, channel) -> float:
+    """Eq. 3.13 in percent over all runs: ``1 - sum (y - yhat)^2 / sum y^2``."""
+    col = names.index(channel)
+    num = den = 0.0
+    for r, out in zip(runs, outputs, strict=True):
+        if channel not in r.targets:
+            return float("nan")
+        y = r.targets[channel]
+        num += float(np.sum((y - out[:, col]) ** 2))
+        den += float(np.sum(y**2))
+    return 100.0 * (1.0 - num / den) if den > 0 else float("nan")
+
+
+def summarize(problem: IdentificationProblem, cost: GrayBoxCost, records, rejected: int,
+              data_info: dict, seconds: float, provenance: dict | None = None) -> FitResult:
+    """Turn start records into a :class:`FitResult` (uncertainty at the best start)."""
+    rider = cost.loop.rider
+    ok = [r for r in records if r.status == "converged"]
+    nan = {g: float("nan") for g in cost.free}
+    base = dict(problem=problem.to_dict(), fixed=rider.fixed_gains,
+                units=rider.units(), starts=tuple(asdict(r) for r in records),
+                n_converged=len(ok), rejected_starts=rejected,
+                provenance={**(provenance or {}), "seed": problem.seed, "versions": versions()})
+    if not ok:
+        return FitResult(estimates=nan, cost=float("nan"), cv_thesis=nan, cv_asymptotic=nan,
+                         std_asymptotic=nan, std_thesis=nan, at_bound=(), n_at_best=0,
+                         vaf={c: float("nan") for c in ("phi", "delta", "psi")},
+                         diagnostics={"wall_seconds": seconds, "data": data_info,
+                                      "evaluations": dict(cost.evaluations)}, **base)
+    best = min(ok, key=lambda r: r.cost)
+    theta = np.array(best.x)
+    n_at_best = sum(abs(r.cost - best.cost) <= problem.tolerance * abs(best.cost) + COST_ATOL
+                    for r in ok)
+    lower, upper = bounds(cost)
+    H = cost.hessian(theta)
+    n_terms = sum(1 for t in cost.terms if t.weight > 0)
+    unc = covariances(cost.free, theta, cost.value(theta), H, n_terms * cost.n_samples,
+                      lower, upper)
+    outputs = cost.outputs(theta)
+    names = cost.loop.output_names
+    vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in ("phi", "delta", "psi")}
+    return FitResult(
+        estimates=dict(zip(cost.free, map(float, theta), strict=True)), cost=float(best.cost),
+        cv_thesis=unc.cv_thesis, cv_asymptotic=unc.cv_asymptotic,
+        std_asymptotic=unc.std_asymptotic, std_thesis=unc.std_thesis, at_bound=unc.at_bound,
+        vaf=vaf, n_at_best=int(n_at_best),
+        diagnostics={"wall_seconds": seconds, "hessian_condition": unc.hessian_condition,
+                     "evaluations": dict(cost.evaluations), "data": data_info,
+                     "n_residuals": n_terms * cost.n_samples},
+        **base)
+
+
+def fit(problem: IdentificationProblem, progress=None, provenance: dict | None = None,
+        cost: GrayBoxCost | None = None) -> FitResult:
+    """Fit ``problem`` by IPOPT from ``problem.starts`` seeded space-filling stable starts.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+    progress : callable, optional
+        Called with each :class:`StartRecord` as it finishes.
+    provenance : dict, optional
+        Extra provenance (problem file, hash) stored in the result.
+    cost : GrayBoxCost, optional
+        A prebuilt cost (default: built from the problem's data).
+    """
+    t0 = time.perf_counter()
+    if cost is None:
+        cost, info = problem.build()
+    else:
+        info = {"source": "given"}
+    records, rejected = multistart(cost, problem.starts, problem.seed, progress=progress)
+    return summarize(problem, cost, records, rejected, info, time.perf_counter() - t0,
+                     provenance)

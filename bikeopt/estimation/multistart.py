@@ -1,0 +1,129 @@
+"""IPOPT from a seeded space-filling set of stable starts, each start recorded.
+
+Starts are drawn by Latin hypercube sampling (``scipy.stats.qmc``, seeded) in the start box of
+every free gain (clipped to its bounds). A random gain vector usually destabilises the loop, and
+IPOPT cannot start from a diverging simulation, so candidates whose closed loop is unstable are
+set aside and further hypercubes are drawn until the requested number of stable starts is found
+(the number rejected is reported). Every start ends as ``converged``, ``failed`` (IPOPT's status)
+or ``unstable`` (it converged to gains whose loop is unstable); a failing start never stops the
+fit.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import qmc
+
+from bikeopt.estimation.cost import GrayBoxCost
+from bikeopt.estimation.ipopt import Objective, solve
+
+
+@dataclass(frozen=True)
+class StartRecord:
+    """What one start did.
+
+    Attributes
+    ----------
+    index : int
+    x0 : tuple of float
+        Starting free gains.
+    x : tuple of float
+        Where IPOPT stopped.
+    cost : float
+        ``V_N`` there (NaN if it diverged).
+    status : {"converged", "failed", "unstable"}
+    reason : str
+        IPOPT's return status or the reason of the failure.
+    iterations : int
+    seconds : float
+    """
+
+    index: int
+    x0: tuple
+    x: tuple
+    cost: float
+    status: str
+    reason: str
+    iterations: int
+    seconds: float
+
+
+def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 200):
+    """Stable space-filling starts for the free gains.
+
+    Returns
+    -------
+    starts : ndarray, shape (n_starts, n_free)
+    rejected : int
+        Candidates set aside because their closed loop was unstable.
+    """
+    rider = cost.loop.rider
+    lo, hi = [], []
+    for g in cost.free:
+        blo, bhi = rider.bounds_of(g)
+        slo, shi = rider.start_box_of(g)
+        lo.append(max(blo, slo))
+        hi.append(min(bhi, shi))
+    sampler = qmc.LatinHypercube(d=len(cost.free), seed=np.random.default_rng(seed))
+    starts, rejected = [], 0
+    for _ in range(max_rounds):
+        for x in qmc.scale(sampler.random(n_starts), lo, hi):
+            if len(starts) == n_starts:
+                break
+            if cost.loop.is_stable(cost.full_gains(x)):
+                starts.append(x)
+            else:
+                rejected += 1
+        if len(starts) == n_starts:
+            break
+    return np.array(starts).reshape(-1, len(cost.free)), rejected
+
+
+def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=None
+              ) -> StartRecord:
+    """One IPOPT solve from ``x0``, never raising: failures are recorded."""
+    objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
+    t0 = time.perf_counter()
+    try:
+        x, stats = solve(objective, x0, lower, upper, ipopt_options)
+    except Exception as exc:  # a start that crashes is a failed start, not a failed fit
+        return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x0)), float("nan"),
+                           "failed", f"{type(exc).__name__}: {exc}", -1,
+                           time.perf_counter() - t0)
+    value = cost.value(x)
+    if not stats["success"]:
+        status, reason = "failed", stats["return_status"]
+    elif not np.isfinite(value) or not cost.loop.is_stable(cost.full_gains(x)):
+        status, reason = "unstable", "converged to gains with an unstable closed loop"
+    else:
+        status, reason = "converged", stats["return_status"]
+    return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x)), float(value), status,
+                       reason, stats["iter_count"], time.perf_counter() - t0)
+
+
+def bounds(cost: GrayBoxCost):
+    """Lower and upper bounds of the free gains (may be infinite)."""
+    pairs = [cost.loop.rider.bounds_of(g) for g in cost.free]
+    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+
+def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, progress=None):
+    """Solve from ``n_starts`` stable starts; returns the records and the rejected count."""
+    starts, rejected = draw_starts(cost, n_starts, seed)
+    lower, upper = bounds(cost)
+    records = []
+    for i, x0 in enumerate(starts):
+        records.append(run_start(cost, i, x0, lower, upper, ipopt_options))
+        if progress is not None:
+            progress(records[-1])
+    for i in range(len(starts), n_starts):
+        nan = tuple(float("nan") for _ in cost.free)
+        records.append(StartRecord(i, nan, nan, float("nan"), "failed",
+                                   f"no stable start found among {rejected} candidates in the "
+                                   "start box", 0, 0.0))
+        if progress is not None:
+            progress(records[-1])
+    return records, rejected

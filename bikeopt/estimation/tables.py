@@ -1,0 +1,70 @@
+"""Tables shaped like thesis Tables 3.2-3.4, D.1 and 4.1, as CSV and Markdown."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+from bikeopt.estimation.problem import CONDITIONS
+from bikeopt.io import atomic_write_text
+
+
+def _fmt(v, scale=1.0, digits=2):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v * scale:.{digits}f}"
+
+
+def gain_table(results) -> tuple[list[str], list[list[str]]]:
+    """Rows ``speed, gain`` (then VAFs) and columns ``value, CV (1e-4)`` per condition.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits of one model (several conditions and speeds).
+    """
+    by = defaultdict(dict)
+    conditions, gains = [], []
+    for r in results:
+        cond, speed = r.problem["condition"], r.problem["speed"]
+        by[speed][cond] = r
+        if cond not in conditions:
+            conditions.append(cond)
+        for g in list(r.estimates) + list(r.fixed):
+            if g not in gains:
+                gains.append(g)
+    header = ["speed [m/s]", "row"]
+    for c in conditions:
+        header += [f"{c} value", f"{c} CV (1e-4)"]
+    rows = []
+    for speed in sorted(by):
+        for g in gains:
+            row = [f"{speed:g}", g]
+            for c in conditions:
+                r = by[speed].get(c)
+                if r is None or g not in r.estimates:
+                    row += ["-", "-"]
+                else:
+                    row += [_fmt(r.estimates[g]), _fmt(r.cv_thesis.get(g), 1e4)]
+            rows.append(row)
+        for ch in ("phi", "delta", "psi"):
+            row = [f"{speed:g}", f"VAF_{ch} [%]"]
+            for c in conditions:
+                r = by[speed].get(c)
+                row += [_fmt(r.vaf.get(ch)) if r else "-", ""]
+            rows.append(row)
+    return header, rows
+
+
+def write_tables(results, stem) -> list:
+    """Write ``stem.csv`` and ``stem.md``; returns the paths."""
+    header, rows = gain_table(results)
+    csv = "\n".join(",".join(r) for r in [header] + rows) + "\n"
+    legend = ", ".join(f"{k}: {v}" for k, v in CONDITIONS.items()
+                       if any(h.startswith(k + " ") for h in header))
+    md = [f"Conditions: {legend}. CV by eq. 3.14-3.16 in units of 1e-4; VAF energy form "
+          "(eq. 3.13) against the fitted data.", "",
+          "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(r) + " |" for r in rows]
+    return [atomic_write_text(f"{stem}.csv", csv), atomic_write_text(f"{stem}.md",
+                                                                       "\n".join(md) + "\n")]

@@ -1,0 +1,208 @@
+"""Machine-readable results of ``bikeopt fir``: JSON summary and NPZ arrays, written atomically.
+
+Files in the output folder:
+
+``fir.json``
+    Provenance (bikeopt version, dataset path, kind, rate and manifest SHA-256, settings), each
+    run's fit VAFs [%], solver and exclusion, the exclusions with reasons, and per group
+    (subset, condition) the median rider with every rider's score.
+``irfs.npz``
+    ``lags`` [s]; ``raw/<run_id>/<output>`` and ``filtered/<run_id>/<output>`` (per run);
+    ``mean/<subset>/<condition>/<speed>/<output>``, ``std/...`` and ``median/...`` (per group).
+``nonparametric.npz``
+    ``time`` [s] and ``<run_id>/<output>`` (plus ``<run_id>/w``, the measured perturbation) at
+    ``sample_rate`` (stored as ``sample_rate``), default 200 Hz, the gray-box fits' rate.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from bikeopt import __version__
+from bikeopt.data.resample import resample, resample_time
+from bikeopt.errors import BikeoptInputError
+from bikeopt.io import atomic_write_text
+
+SUMMARY, IRFS, NONPARAMETRIC = "fir.json", "irfs.npz", "nonparametric.npz"
+
+
+def strict_json(obj):
+    """``obj`` with NaN and infinities replaced by None, recursively (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def write_npz(path, arrays: dict) -> Path:
+    """``numpy.savez`` into ``path`` through a temporary file and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_json(path, obj) -> Path:
+    """Indented strict JSON, atomically."""
+    import json
+
+    return atomic_write_text(path, json.dumps(strict_json(obj), indent=1, allow_nan=False)
+                             + "\n")
+
+
+def provenance(dataset, settings) -> dict:
+    """Where the results came from: bikeopt version, dataset and settings."""
+    info = {"bikeopt_version": __version__, "dataset": {
+        "path": str(dataset.path) if dataset.path is not None else None,
+        "kind": dataset.kind, "sample_rate": dataset.sample_rate, "runs": len(dataset.runs)}}
+    if dataset.path is not None and (Path(dataset.path) / "manifest.json").is_file():
+        digest = hashlib.sha256((Path(dataset.path) / "manifest.json").read_bytes())
+        info["dataset"]["manifest_sha256"] = digest.hexdigest()
+    info["settings"] = settings.to_json()
+    return info
+
+
+def _speed(v: float) -> str:
+    return f"{v:g}"
+
+
+def summary(firset, analysis, dataset, np_rate: float) -> dict:
+    """The content of ``fir.json``."""
+    s = firset.settings
+    runs = [{"run_id": r.run_id, "rider": r.rider, "speed": r.speed, "condition": r.condition,
+             "subset": r.subset, "fit_vaf_percent": dict(r.fit_vaf), "method": r.method,
+             "iterations": r.iterations, "excluded": r.excluded,
+             "exclusion_reason": r.exclusion.reason if r.exclusion else None}
+            for r in firset.runs]
+    groups = [{"subset": g.subset, "condition": g.condition, "speeds": list(g.speeds),
+               "median_rider": g.median.rider, "median_score_percent": g.median.score,
+               "eligible_riders": list(g.median.eligible),
+               "scores_percent": dict(g.median.scores),
+               "riders_per_speed": {_speed(v): g.mean.count[v, s.outputs[0]] for v in g.speeds}}
+              for g in analysis.groups]
+    return {
+        **provenance(dataset, s),
+        "vaf": {"fit": f"{s.vaf_form} form, measured output against the FIR model output of "
+                       "the unfiltered IRF, percent",
+                "median_score": "mean over speeds and outputs of the energy-form VAF (eq. 3.13) "
+                                "of the rider's filtered IRF against the mean rider's, percent"},
+        "taps": firset.runs[0].lags.size, "dt": 1.0 / firset.sample_rate,
+        "runs": runs,
+        "exclusions": [{"run_id": e.run_id, "output": e.output, "vaf_percent": e.vaf,
+                        "threshold_percent": e.threshold, "reason": e.reason}
+                       for e in firset.exclusions],
+        "groups": groups,
+        "nonparametric": {"file": NONPARAMETRIC, "sample_rate": np_rate,
+                          "runs": sorted(analysis.nonparametric),
+                          "missing": [{"run_id": i, "reason": why}
+                                      for i, why in analysis.missing]},
+        "files": {"summary": SUMMARY, "irfs": IRFS, "nonparametric": NONPARAMETRIC},
+    }
+
+
+def irf_arrays(firset, analysis) -> dict:
+    """The content of ``irfs.npz``."""
+    arrays = {"lags": firset.runs[0].lags}
+    for r in firset.runs:
+        for o in firset.settings.outputs:
+            arrays[f"raw/{r.run_id}/{o}"] = r.irf[o]
+            arrays[f"filtered/{r.run_id}/{o}"] = r.filtered[o]
+    for g in analysis.groups:
+        best = g.riders[g.median.rider]
+        for (v, o), h in g.mean.mean.items():
+            key = f"{g.subset}/{g.condition}/{_speed(v)}/{o}"
+            arrays[f"mean/{key}"] = h
+            arrays[f"std/{key}"] = g.mean.std[v, o]
+            if (v, o) in best:
+                arrays[f"median/{key}"] = best[v, o]
+    return arrays
+
+
+def nonparametric_arrays(analysis, dataset, np_rate: float) -> dict:
+    """The content of ``nonparametric.npz``: outputs and ``w`` resampled to ``np_rate``."""
+    arrays = {"sample_rate": np.array(float(np_rate)), "time": np.empty(0)}
+    fs = analysis.sample_rate
+    by_id = {r.run_id: r for r in dataset.runs}
+    for run_id, outs in analysis.nonparametric.items():
+        run = by_id[run_id]
+        names = ("w",) + tuple(outs)
+        stacked = np.vstack([run["w"]] + [outs[o] for o in outs])
+        res = resample(stacked, fs, np_rate, axis=1)
+        for name, x in zip(names, res, strict=True):
+            arrays[f"{run_id}/{name}"] = x
+        arrays["time"] = resample_time(run.time, fs, np_rate)
+    return arrays
+
+
+def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0) -> dict:
+    """Write ``fir.json``, ``irfs.npz`` and ``nonparametric.npz`` into folder ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+    firset, analysis, dataset
+        From :func:`~bikeopt.nonparametric.identify.identify_runs` and
+        :func:`~bikeopt.nonparametric.groups.analyse_riders` on ``dataset``.
+    np_rate : float or None
+        Rate of the stored non-parametric outputs [Hz]; None: the data's rate.
+
+    Returns
+    -------
+    dict
+        Paths written, by role.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BikeoptInputError("--out", str(out), "a folder (it is a file)", "bikeopt fir")
+    np_rate = float(np_rate or firset.sample_rate)
+    paths = {"summary": out / SUMMARY, "irfs": out / IRFS, "nonparametric": out / NONPARAMETRIC}
+    write_npz(paths["irfs"], irf_arrays(firset, analysis))
+    write_npz(paths["nonparametric"], nonparametric_arrays(analysis, dataset, np_rate))
+    # The summary goes last: its presence means the arrays it describes are complete.
+    write_json(paths["summary"], summary(firset, analysis, dataset, np_rate))
+    return paths
+
+
+def load_nonparametric(out) -> tuple[float, np.ndarray, dict]:
+    """Read ``nonparametric.npz`` of a ``bikeopt fir`` folder.
+
+    Returns
+    -------
+    sample_rate : float
+        [Hz].
+    time : ndarray (N,)
+        [s].
+    outputs : dict
+        ``outputs[run_id][name]`` for ``w`` and every identified output.
+    """
+    path = Path(out) / NONPARAMETRIC
+    if not path.is_file():
+        raise BikeoptInputError("file", str(path), "the nonparametric.npz of a 'bikeopt fir' "
+                                "output folder", "non-parametric outputs")
+    with np.load(path) as data:
+        rate = float(data["sample_rate"])
+        time = data["time"]
+        outputs: dict = {}
+        for key in data.files:
+            if "/" in key:
+                run_id, name = key.rsplit("/", 1)
+                outputs.setdefault(run_id, {})[name] = data[key]
+    return rate, time, outputs
+

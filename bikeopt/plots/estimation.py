@@ -1,0 +1,76 @@
+"""Gray-box figures: parametric against non-parametric signals (Figs. 3.9-3.14), gains against
+speed with error bars (Figs. 3.18, 4.8), VAF box plots (Fig. 4.7)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+_LABEL = {"delta": "steer [rad]", "phi": "roll [rad]", "psi": "heading [rad]",
+          "T_delta": "steer torque [N m]"}
+
+
+def fit_signals(run, out, names, dt, title="", seconds=10.0):
+    """Parametric (model) against non-parametric (fitted data) signals of one run."""
+    channels = [c for c in ("delta", "phi", "psi", "T_delta") if c in names]
+    n = min(len(run.w), int(seconds / dt))
+    t = dt * np.arange(n)
+    fig, axes = plt.subplots(len(channels) + 1, 1, sharex=True,
+                             figsize=(7, 1.7 * (len(channels) + 1)))
+    axes[0].plot(t, run.w[:n], color="gray")
+    axes[0].set_ylabel("w", fontsize=8)
+    for ax, c in zip(axes[1:], channels, strict=True):
+        if c in run.targets:
+            ax.plot(t, run.targets[c][:n], "b", lw=1.5, label="non-parametric")
+        ax.plot(t, out[:n, names.index(c)], "r--", lw=1.2, label="parametric")
+        ax.set_ylabel(_LABEL[c], fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=7)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def gains_vs_speed(results, title=""):
+    """Each gain against speed per condition, error bars one thesis standard deviation."""
+    by = defaultdict(list)
+    for r in results:
+        by[r.problem["condition"]].append(r)
+    gains = list(dict.fromkeys(g for r in results for g in r.estimates))
+    cols = min(3, len(gains))
+    rows = -(-len(gains) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), squeeze=False)
+    for ax, g in zip(axes.flat, gains, strict=False):
+        for cond, rs in by.items():
+            rs = sorted((r for r in rs if g in r.estimates), key=lambda r: r.problem["speed"])
+            if not rs:
+                continue
+            v = [r.problem["speed"] for r in rs]
+            ax.errorbar(v, [r.estimates[g] for r in rs],
+                        yerr=[np.nan_to_num(r.std_thesis.get(g, np.nan)) for r in rs],
+                        marker="o", capsize=3, label=cond)
+        ax.set_title(g, fontsize=9)
+        ax.set_xlabel("speed [m/s]", fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(gains):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def vaf_boxplot(results, channels=("delta", "phi")):
+    """VAF of the fits against speed (Fig. 4.7)."""
+    speeds = sorted({r.problem["speed"] for r in results})
+    fig, axes = plt.subplots(1, len(channels), figsize=(5 * len(channels), 3.5), squeeze=False)
+    for ax, c in zip(axes.flat, channels, strict=True):
+        data = [[r.vaf[c] for r in results if r.problem["speed"] == v
+                 and np.isfinite(r.vaf.get(c, np.nan))] for v in speeds]
+        ax.boxplot(data, labels=[f"{v:g}" for v in speeds])
+        ax.set_xlabel("speed [m/s]")
+        ax.set_ylabel(f"VAF {c} [%]")
+        ax.grid(alpha=0.3)
+    return fig

@@ -1,0 +1,343 @@
+"""From raw logs to the states the identification fits: calibrate, estimate, convert.
+
+:func:`calibrate` reads the calibration recordings of a raw folder (appendix A misalignment,
+B.15 hard iron, C.2-C.4 handlebar); :func:`estimate_states` turns one ride log into the lateral
+channels (``phidot, deltadot, phi, delta, psi, T_delta``, plus ``w`` and ``speed``);
+:func:`convert` does both for every run of a raw folder and writes a dataset with
+:mod:`bikeopt.data`.
+
+The defaults of :class:`Settings` are tuned on synthetic perturbation rides and differ from the
+thesis's online values (docs/sensors.md, "Filter tuning", gives the errors of both).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bikeopt.errors import BikeoptInputError
+from bikeopt.sensors import magnetometer, orientation, rawlog, torque
+from bikeopt.sensors.calibration import Misalignment, from_static_logs
+from bikeopt.sensors.magnetometer import HardIronFit, fit_hard_iron
+from bikeopt.sensors.rawdir import RawManifest, RawRun, read_raw_manifest
+from bikeopt.sensors.steerbywire import Handlebar
+
+ROLL_METHODS = ("kalman", "complementary", "linear", "highpass")
+HEADING_METHODS = ("auto", "complementary", "linear", "highpass")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How raw logs become states.
+
+    Attributes
+    ----------
+    roll : {"kalman", "complementary", "linear", "highpass"}
+        Kalman filter (B.10-B.12), complementary filter (B.9), or offline integration with
+        linear / 0.05 Hz high-pass drift removal (B.1).
+    heading : {"auto", "complementary", "linear", "highpass"}
+        Complementary filter with the magnetometer heading (B.20), or offline integration of
+        eq. B.4; ``"auto"``: complementary when the log has a magnetometer, else linear.
+    roll_alpha, heading_alpha : float
+        Complementary-filter constants at 1 kHz (thesis: 0.0022 and 0.00027).
+    q_phi, q_bias, r : float
+        Kalman process intensities [rad^2/s], [(rad/s)^2/s] and measurement variance [rad^2]
+        (thesis: 9e-4, 3e-4, 0.5).
+    bias_std : float
+        Prior standard deviation of the roll-rate bias left after the quiet-window correction
+        [rad/s] (the Kalman filter's initial bias covariance); about the quiet window's
+        gyroscope noise over its length.
+    raw_bias_std : float
+        The same without a quiet window: the whole bias is unknown (MPU-9250 zero-rate output
+        up to +-5 deg/s, so 0.05 rad/s).
+    phi_bar2 : float
+        ``phi_bar^2`` of eq. B.8 [rad^2].
+    cutoff : float
+        High-pass cut-off [Hz] of the offline methods.
+    knot_spacing : float or None
+        Least-squares steer spline knot spacing [s] (None: interpolating spline).
+    steer : {"fork", "handlebar"}
+        Encoder that gives ``delta`` and ``deltadot``.
+    default_quiet : float
+        Quiet window [s] for runs whose entry gives none (0: no bias correction; the first
+        0.1 s still gives the initial roll).
+    """
+
+    roll: str = "kalman"
+    heading: str = "auto"
+    roll_alpha: float = 3e-5
+    heading_alpha: float = 1e-4
+    q_phi: float = 1e-7
+    q_bias: float = 1e-10
+    r: float = 0.5
+    bias_std: float = 2e-4
+    raw_bias_std: float = 0.05
+    phi_bar2: float = 0.05
+    cutoff: float = 0.05
+    knot_spacing: float | None = torque.DEFAULT_KNOT_SPACING
+    steer: str = "fork"
+    default_quiet: float = 0.0
+
+    def __post_init__(self):
+        for name, allowed in (("roll", ROLL_METHODS), ("heading", HEADING_METHODS),
+                              ("steer", ("fork", "handlebar"))):
+            if getattr(self, name) not in allowed:
+                raise BikeoptInputError(name, getattr(self, name), f"one of {list(allowed)}",
+                                        "sensor settings")
+
+
+@dataclass(frozen=True)
+class SensorCalibration:
+    """What the calibration recordings give.
+
+    Attributes
+    ----------
+    misalignment : Misalignment
+        IMU mounting (appendix A).
+    hard_iron : HardIronFit or None
+        Magnetometer offset (B.15), if a magnetometer calibration was recorded.
+    handlebar : Handlebar
+        ``I_H``, ``b_m`` for eq. C.1.
+    handlebar_source : str
+        ``"oscillation tests"``, ``"raw.json"`` or ``"thesis C.2"``.
+    """
+
+    misalignment: Misalignment
+    hard_iron: HardIronFit | None = None
+    handlebar: Handlebar = field(default_factory=Handlebar)
+    handlebar_source: str = "thesis C.2"
+
+
+def calibrate(manifest: RawManifest, knot_spacing: float = 0.05) -> SensorCalibration:
+    """Calibrate from the recordings named in a raw manifest.
+
+    Parameters
+    ----------
+    manifest : RawManifest
+    knot_spacing : float
+        Spline knot spacing for the oscillation tests [s] (their oscillation is slow, about
+        1.7 Hz, and a wider spacing keeps encoder quantization out of the accelerations).
+    """
+    rate = manifest.sample_rate
+    upright = rawlog.load_raw_log(manifest.path(manifest.upright), "static", rate)
+    vertical = rawlog.load_raw_log(manifest.path(manifest.vertical), "static", rate)
+    mis = from_static_logs(upright, vertical)
+    hard_iron = None
+    if manifest.magnetometer:
+        log = rawlog.load_raw_log(manifest.path(manifest.magnetometer), "magnetometer", rate)
+        hard_iron = fit_hard_iron(log.vectors(rawlog.MAGNETOMETER), where=log.path)
+    if manifest.oscillation_files:
+        tests = []
+        for f in manifest.oscillation_files:
+            log = rawlog.load_raw_log(manifest.path(f), "oscillation", rate)
+            tests.append((log.time, log["handlebar_angle_rad"]))
+        fit = torque.fit_handlebar(tests, manifest.spring_stiffness, manifest.moment_arm,
+                                   knot_spacing=knot_spacing)
+        return SensorCalibration(mis, hard_iron, fit.handlebar, "oscillation tests")
+    if manifest.handlebar:
+        return SensorCalibration(mis, hard_iron, Handlebar(*manifest.handlebar), "raw.json")
+    return SensorCalibration(mis, hard_iron)
+
+
+@dataclass(frozen=True, eq=False)
+class States:
+    """Estimated states of one ride.
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,)
+        [s], starting at 0 after ``trim_start``.
+    signals : dict of str -> ndarray, shape (N,)
+        ``w, phidot, deltadot, phi, delta, psi, T_delta, speed`` (bikeopt.data.SIGNALS).
+    gyro_bias : ndarray, shape (3,)
+        Quiet-window gyroscope bias, bicycle frame [rad/s] (zeros without a quiet window).
+    roll_bias : ndarray, shape (N,) or None
+        Kalman residual roll-rate bias [rad/s] (``roll="kalman"`` only).
+    """
+
+    time: np.ndarray
+    signals: dict
+    gyro_bias: np.ndarray
+    roll_bias: np.ndarray | None = None
+
+
+def estimate_states(log: rawlog.RawLog, calibration: SensorCalibration,
+                    settings: Settings | None = None, quiet: float | None = None,
+                    trim_start: float = 0.0) -> States:
+    """The lateral states of one ride log.
+
+    Parameters
+    ----------
+    log : RawLog
+        A validated ride log.
+    calibration : SensorCalibration
+    settings : Settings, optional
+        Default ``Settings()``.
+    quiet : float, optional
+        Initial steady window [s] for the gyroscope bias and the initial roll (default
+        ``settings.default_quiet``).
+    trim_start : float
+        Seconds dropped from the start of the output.
+
+    Returns
+    -------
+    States
+    """
+    settings = settings or Settings()
+    where = log.path
+    dt = 1.0 / log.sample_rate
+    n = log.time.size
+    quiet = settings.default_quiet if quiet is None else quiet
+    n_quiet = int(round(quiet * log.sample_rate))
+    n_trim = int(round(trim_start * log.sample_rate))
+    if n_quiet > n or n_trim >= n - 10:
+        raise BikeoptInputError("quiet/trim_start", (quiet, trim_start),
+                                f"shorter than the log ({n * dt:g} s)", where)
+    mis = calibration.misalignment
+    gyro = mis.to_bicycle(log.vectors(rawlog.GYROSCOPE))
+    accel = mis.to_bicycle(log.vectors(rawlog.ACCELEROMETER))
+    bias = gyro[:n_quiet].mean(axis=0) if n_quiet else np.zeros(3)
+    gyro = gyro - bias
+    phi0 = float(orientation.accelerometer_roll(accel[:max(n_quiet, 100)]).mean())
+    speed = log["velocity_ms"]
+    pseudo = orientation.PseudoRoll.build(gyro, speed, phi_bar2=settings.phi_bar2)
+    roll_bias = None
+    if settings.roll == "kalman":
+        prior = settings.bias_std if n_quiet else settings.raw_bias_std
+        kf = orientation.kalman_roll(gyro, pseudo, dt, settings.q_phi, settings.q_bias,
+                                     settings.r, phi0=phi0, p0=((0.0, 0.0), (0.0, prior**2)))
+        phi, roll_bias = kf.phi, kf.bias
+        phidot = gyro[:, 0] - roll_bias
+    elif settings.roll == "complementary":
+        phi = orientation.complementary_roll(gyro, pseudo, dt, settings.roll_alpha, phi0)
+        phidot = gyro[:, 0]
+    else:
+        phi = orientation.integrate(gyro[:, 0], dt, settings.roll, settings.cutoff)
+        phidot = gyro[:, 0]
+    _, psidot = orientation.euler_rates(gyro, phi)
+    heading = settings.heading
+    if heading == "auto":
+        heading = "complementary" if log.has_magnetometer else "linear"
+    if heading == "complementary":
+        if not log.has_magnetometer or calibration.hard_iron is None:
+            raise BikeoptInputError("heading", "complementary", "magnetometer columns in the "
+                                    "log and a magnetometer calibration in raw.json (or use "
+                                    "--heading linear)", where)
+        field_b = mis.to_bicycle(calibration.hard_iron.corrected(
+            log.vectors(rawlog.MAGNETOMETER)))
+        psi_mag = magnetometer.relative_heading(
+            magnetometer.tilt_compensated_heading(field_b, phi), max(n_quiet, 100))
+        psi = orientation.complementary_fuse(psidot, psi_mag, dt, settings.heading_alpha)
+    else:
+        psi = orientation.integrate(psidot, dt, heading, settings.cutoff)
+    steer_column = "fork_angle_rad" if settings.steer == "fork" else "handlebar_angle_rad"
+    steer = torque.spline_derivatives(log.time, log[steer_column], settings.knot_spacing, where)
+    T_delta = torque.rider_torque(log.time, log["handlebar_angle_rad"],
+                                  log["torque_handlebar_Nm"], calibration.handlebar,
+                                  settings.knot_spacing)
+    signals = {"w": log["analog_force_transducer_N"], "phidot": phidot,
+               "deltadot": steer.rate, "phi": phi, "delta": steer.angle, "psi": psi,
+               "T_delta": T_delta, "speed": speed}
+    keep = slice(n_trim, None)
+    time = log.time[keep] - log.time[n_trim]
+    return States(time=time, signals={k: np.asarray(v)[keep] for k, v in signals.items()},
+                  gyro_bias=bias, roll_bias=None if roll_bias is None else roll_bias[keep])
+
+
+def convert(raw_dir, out, settings: Settings | None = None, sample_rate: float | None = None,
+            file_format: str = "npy", overwrite: bool = False, progress=None) -> Path:
+    """Convert every run of a raw folder into a dataset folder.
+
+    Parameters
+    ----------
+    raw_dir : path-like
+        Folder with ``raw.json`` (:mod:`bikeopt.sensors.rawdir`).
+    out : path-like
+        Dataset folder to create (:mod:`bikeopt.data` format).
+    settings : Settings, optional
+        Default ``Settings()``.
+    sample_rate : float, optional
+        Output rate [Hz] (anti-alias resampled with :mod:`bikeopt.data.resample`); default the
+        raw rate.
+    file_format : {"npy", "csv"}
+    overwrite : bool
+        Replace a dataset already in ``out``.
+    progress : callable, optional
+        Called with each run id as it is done.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
+    from bikeopt.data.resample import resample_run
+    from bikeopt.data.writer import DatasetWriter
+
+    settings = settings or Settings()
+    manifest = read_raw_manifest(raw_dir)
+    calibration = calibrate(manifest)
+    rate = manifest.sample_rate if sample_rate is None else float(sample_rate)
+    if not (math.isfinite(rate) and rate > 0):
+        raise BikeoptInputError("sample_rate", sample_rate, "a rate > 0 Hz")
+    truth, truth_files = _read_truth(manifest)
+    writer = DatasetWriter(out, "lateral", rate, file_format, overwrite)
+    for entry in manifest.runs:
+        run = _convert_run(manifest, entry, calibration, settings)
+        if rate != manifest.sample_rate:
+            run = resample_run(run, rate)
+        truth_signals = truth_files.get(entry.run_id)
+        writer.add(run, truth_signals=truth_signals[0] if truth_signals else None,
+                   truth_order=truth_signals[1] if truth_signals else None)
+        if progress:
+            progress(entry.run_id)
+    writer.close(truth=truth, description=_description(manifest, calibration, settings))
+    return Path(out)
+
+
+def _convert_run(manifest: RawManifest, entry: RawRun, calibration: SensorCalibration,
+                 settings: Settings):
+    from bikeopt.data import Run
+
+    log = rawlog.load_raw_log(manifest.path(entry.file), "ride", manifest.sample_rate)
+    states = estimate_states(log, calibration, settings, entry.quiet or settings.default_quiet,
+                             entry.trim_start)
+    return Run(run_id=entry.run_id, rider=entry.rider, speed=entry.speed,
+               condition=entry.condition, perturbation="lateral", subset=entry.subset,
+               sample_rate=manifest.sample_rate, time=states.time, signals=states.signals)
+
+
+def _read_truth(manifest: RawManifest):
+    """Ground truth carried over from a synthetic raw folder: (truth.json object, run id ->
+    (signals, order))."""
+    if manifest.truth is None:
+        return None, {}
+    import json
+
+    from bikeopt.sensors.synthdir import read_signal_table
+
+    where = str(manifest.path(manifest.truth))
+    try:
+        truth = json.loads(manifest.path(manifest.truth).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BikeoptInputError("truth", where, f"valid JSON ({exc})") from None
+    files = {}
+    for run_id, info in dict(truth.get("signals") or {}).items():
+        path = manifest.path(info["file"])
+        if path.is_file() and path.suffix == ".npy":
+            signals = read_signal_table(path)
+            files[run_id] = (signals, tuple(signals))
+    truth = {k: v for k, v in truth.items() if k not in ("signals", "format")}
+    return truth, files
+
+
+def _description(manifest: RawManifest, calibration: SensorCalibration,
+                 settings: Settings) -> str:
+    mis = calibration.misalignment
+    return (f"Converted from the raw steer-by-wire logs in {manifest.folder} by bikeopt sensors "
+            f"(roll {settings.roll}, heading {settings.heading}); IMU misalignment "
+            f"({mis.phi:.6f}, {mis.theta:.6f}, {mis.psi:.6f}) rad; handlebar I_H = "
+            f"{calibration.handlebar.inertia:.5g} kg m^2, b_m = "
+            f"{calibration.handlebar.damping:.5g} N m s/rad ({calibration.handlebar_source}).")
