@@ -112,3 +112,80 @@ def covariances(names, theta, value: float, hessian, n_residuals: int, lower=Non
                        asymptotic_cov=2.0 * value / (n_residuals - p) * inv,
                        at_bound=tuple(n for n, b in zip(names, bound, strict=True) if b),
                        hessian_condition=cond)
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarlo:
+    """Predicted against observed spread of estimates over noise realizations.
+
+    Attributes
+    ----------
+    names : tuple of str
+    estimates : ndarray, shape (n_realizations, p)
+    observed_std : dict
+        Sample standard deviation of the estimates.
+    asymptotic_std, thesis_std : dict
+        Mean over realizations of the predicted standard deviations.
+    failed : int
+        Realizations whose fit did not converge (left out).
+    """
+
+    names: tuple
+    estimates: np.ndarray
+    observed_std: dict
+    asymptotic_std: dict
+    thesis_std: dict
+    failed: int
+
+    def ratio(self, which: str = "asymptotic") -> dict:
+        """Predicted over observed standard deviation, by parameter."""
+        pred = self.asymptotic_std if which == "asymptotic" else self.thesis_std
+        return {n: pred[n] / self.observed_std[n] for n in self.names}
+
+
+def monte_carlo(cost_factory, truth, noise_std: dict, n_realizations: int, seed: int,
+                ipopt_options=None) -> MonteCarlo:
+    """Refit on independent noise realizations and compare predicted and observed spread.
+
+    Parameters
+    ----------
+    cost_factory : callable
+        ``cost_factory(noise) -> GrayBoxCost`` where ``noise`` maps a channel to a callable
+        ``f(shape) -> ndarray`` of noise to add to that channel's targets.
+    truth : array_like, shape (p,)
+        True free gains (each fit starts there: the question is the spread, not the search).
+    noise_std : dict
+        Standard deviation of white measurement noise per fitted channel [rad].
+    n_realizations : int
+    seed : int
+    """
+    from bikeopt.estimation.multistart import bounds, run_start
+
+    rng = np.random.default_rng(seed)
+    truth = np.asarray(truth, dtype=float)
+    rows, asym, thes, failed = [], [], [], 0
+    for _ in range(n_realizations):
+        draw = {c: (lambda shape, s=s: rng.normal(scale=s, size=shape))
+                for c, s in noise_std.items()}
+        cost = cost_factory(draw)
+        lower, upper = bounds(cost)
+        rec = run_start(cost, 0, truth, lower, upper, ipopt_options)
+        if rec.status != "converged":
+            failed += 1
+            continue
+        theta = np.array(rec.x)
+        n_terms = sum(1 for t in cost.terms if t.weight > 0)
+        unc = covariances(cost.free, theta, rec.cost, cost.hessian(theta),
+                          n_terms * cost.n_samples, lower, upper)
+        rows.append(theta)
+        asym.append(np.sqrt(np.diag(unc.asymptotic_cov)))
+        thes.append(np.sqrt(np.diag(unc.thesis_cov)))
+    est = np.array(rows)
+    names = tuple(cost.free)
+
+    def as_dict(v):
+        return dict(zip(names, map(float, v), strict=True))
+
+    return MonteCarlo(names=names, estimates=est, observed_std=as_dict(est.std(axis=0, ddof=1)),
+                      asymptotic_std=as_dict(np.mean(asym, axis=0)),
+                      thesis_std=as_dict(np.mean(thes, axis=0)), failed=failed)
