@@ -19,6 +19,8 @@ COST_ATOL = 1e-14
 
 def vaf_energy(runs, outputs, names, channel) -> float:
     """Eq. 3.13 in percent over all runs: ``1 - sum (y - yhat)^2 / sum y^2``."""
+    if channel not in names:
+        return float("nan")
     col = names.index(channel)
     num = den = 0.0
     for r, out in zip(runs, outputs, strict=True):

@@ -34,7 +34,9 @@ class DataSpec:
     condition : {"haptics-on", "haptics-off"}
         Condition of the *data* (the thesis fits all three model conditions to haptics-on data).
     rider : str
-        ``median`` (the subset's median rider) or a rider name.
+        ``median`` (the subset's median rider, fitted to the median rider's IRFs convolved
+        with its runs' disturbances: chapter 3) or a rider name (that rider's own IRFs: the
+        individual fits of chapter 4; the subset is then the rider's own).
     source : {"nonparametric", "measured"}
         Fit the non-parametric outputs (the thesis) or the measured signals.
     fir : str or None
@@ -69,14 +71,30 @@ def _fir_cache(dataset) -> Path:
     return root / "nonparametric" / f"{Path(dataset.path).name}-{key}"
 
 
+@functools.lru_cache(maxsize=4)
+def cached_dataset(name: str):
+    return load_dataset_spec(name)
+
+
 @functools.lru_cache(maxsize=8)
 def fir_results(dataset_name: str, fir: str | None = None):
     """``(summary, sample_rate, outputs)`` of the FIR step for a dataset (cached)."""
-    from bikeopt.nonparametric import analyse_riders, identify_runs, load_nonparametric
+    from bikeopt.nonparametric import load_nonparametric
+
+    folder = fir_folder(dataset_name, fir)
+    summary = json.loads((folder / "fir.json").read_text())
+    rate, _, outputs = load_nonparametric(folder)
+    return summary, rate, outputs
+
+
+@functools.lru_cache(maxsize=8)
+def fir_folder(dataset_name: str, fir: str | None = None) -> Path:
+    """Folder of ``bikeopt fir`` results for a dataset, computed into the cache if needed."""
+    from bikeopt.nonparametric import analyse_riders, identify_runs
     from bikeopt.nonparametric.results import write_results
 
     if fir is None:
-        dataset = load_dataset_spec(dataset_name)
+        dataset = cached_dataset(dataset_name)
         folder = _fir_cache(dataset)
         if not (folder / "fir.json").is_file():
             firset = identify_runs(dataset, progress=True)
@@ -85,9 +103,23 @@ def fir_results(dataset_name: str, fir: str | None = None):
         folder = Path(fir)
         if not (folder / "fir.json").is_file():
             raise BikeoptInputError("fir", fir, "a folder written by 'bikeopt fir'")
-    summary = json.loads((folder / "fir.json").read_text())
-    rate, _, outputs = load_nonparametric(folder)
-    return summary, rate, outputs
+    return folder
+
+
+def own_outputs(spec: DataSpec, run_id: str, rate: float) -> dict:
+    """A rider's own filtered IRFs convolved with its run's ``w``, resampled to ``rate``."""
+    from bikeopt.data import resample
+    from bikeopt.nonparametric import nonparametric_output
+
+    run = cached_dataset(spec.dataset).select(run_id=run_id).runs[0]
+    with np.load(fir_folder(spec.dataset, spec.fir) / "irfs.npz") as arrays:
+        prefix = f"filtered/{run_id}/"
+        irfs = {k[len(prefix):]: arrays[k] for k in arrays.files if k.startswith(prefix)}
+    outs = nonparametric_output(irfs, run["w"], run.sample_rate)
+    names = ["w", *outs]
+    stacked = resample(np.vstack([run["w"]] + [outs[o] for o in outs]), run.sample_rate, rate,
+                       axis=1)
+    return dict(zip(names, stacked, strict=True))
 
 
 def fit_runs(spec: DataSpec, speed: float, channels) -> tuple[list[FitRun], dict]:
@@ -109,7 +141,9 @@ def fit_runs(spec: DataSpec, speed: float, channels) -> tuple[list[FitRun], dict
             raise BikeoptInputError("data", f"{spec.subset}/{spec.condition}",
                                     "a subset and condition present in the dataset")
         rider = group["median_rider"]
-    chosen = [r for r in summary["runs"] if r["rider"] == rider and r["subset"] == spec.subset
+    own = spec.rider != "median"
+    chosen = [r for r in summary["runs"] if r["rider"] == rider
+              and (own or r["subset"] == spec.subset)
               and r["condition"] == spec.condition and abs(r["speed"] - speed) < 0.05]
     if not chosen:
         speeds = sorted({r["speed"] for r in summary["runs"] if r["rider"] == rider})
@@ -117,13 +151,13 @@ def fit_runs(spec: DataSpec, speed: float, channels) -> tuple[list[FitRun], dict
     runs = []
     if spec.source == "nonparametric":
         for r in chosen:
-            data = outputs.get(r["run_id"])
+            data = own_outputs(spec, r["run_id"], rate) if own else outputs.get(r["run_id"])
             if data is None:
                 continue
             runs.append(FitRun(r["run_id"], np.asarray(data["w"]),
                                {c: np.asarray(data[c]) for c in channels if c in data}))
     else:
-        dataset = load_dataset_spec(spec.dataset).resampled(rate)
+        dataset = cached_dataset(spec.dataset).resampled(rate)
         for r in chosen:
             run = dataset.select(run_id=r["run_id"]).runs[0]
             runs.append(FitRun(r["run_id"], np.asarray(run["w"]),
