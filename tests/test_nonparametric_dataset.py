@@ -87,25 +87,19 @@ def test_thesis_length_filtered_irfs_on_noise_free_runs(clean):
 def test_default_noisy_dataset_filtered_irfs_above_95_percent():
     """Issue 5 acceptance on the default lateral dataset (160 runs, remnant and sensor noise).
 
-    Roll and heading pass on every run, steer on every haptics-on run. The haptics-off loops
-    at 4.7 and 5.7 m/s have a lightly damped ~8 Hz steer mode that the remnant excites far more
-    than the pulls do, so their steer IRF is noise-dominated there (docs/nonparametric.md).
+    Roll, steer and heading pass on every run, torque on every haptics-on run (haptics-off
+    torque IRFs are weaker: docs/nonparametric.md).
     """
     dataset = default_dataset("lateral")
     firset = identify_runs(dataset)
     assert not firset.exclusions
     n = 616
-    steer_off = []
     for fir, run in zip(firset.runs, dataset.runs, strict=True):
         truth = true_irfs(dataset, run, n)
         scores = {o: vaf(truth[o], block_mean(fir.filtered[o], 5, n)) for o in OUTPUTS}
-        assert scores["phi"] > 95.0 and scores["psi"] > 95.0, (run.run_id, scores)
+        assert min(scores["phi"], scores["delta"], scores["psi"]) > 95.0, (run.run_id, scores)
         if run.condition == "haptics-on":
-            assert scores["delta"] > 95.0, (run.run_id, scores)
-        else:
-            steer_off.append(scores["delta"])
-    # Haptics off: still good at the two low speeds (40 runs, speed-major order per rider).
-    assert np.median(steer_off) > 90.0
+            assert scores["T_delta"] > 95.0, (run.run_id, scores)
 
 
 @pytest.fixture(scope="module")

@@ -49,7 +49,7 @@ SENSOR_STD = {
 """Default sensor noise: standard deviation of white Gaussian noise added at 1000 Hz to each
 measured column (units of the column: N or N m, rad/s, rad, N m, m/s)."""
 
-REMNANT_STD = {"lateral": 2.0, "steering": 1.0}
+REMNANT_STD = {"lateral": 0.3, "steering": 1.0}
 """Default remnant: standard deviation [N m] of white Gaussian noise added to the neural command
 ``a`` on the 5 ms grid (held over each step)."""
 
