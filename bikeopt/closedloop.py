@@ -241,17 +241,84 @@ class ClosedLoop:
         K = self.rider.gain_vector(gains)
         if out is None:
             out = self.run(self.inputs(w, remnant), K)
-        back = adjoint_runner(self.structure)
-        _, d_inj = back(np.zeros(back.nz), np.ascontiguousarray(output_gradient[::-1]), K,
-                        self.P)
-        d_inj = d_inj[::-1]
-        nch = self.structure.n_channels
-        sensed = out[:, -nch:]
-        grad = -(sensed.T @ d_inj[:, 0])
+        mu = self.injection_gradient(output_gradient, K)
+        return np.array([-(out[:, col] @ mu[:, site]) for site, col in self._gain_sites()])
+
+    def _gain_sites(self) -> list[tuple[int, int]]:
+        """Per gain: (injection input, output column of the signal it multiplies).
+
+        ``a = -K s + r``: reflexive gain ``i`` multiplies ``s_i`` where the remnant ``r``
+        enters; ``T_int = -(K_int_deltadot delta' + K_int_delta delta) + q``.
+        """
+        n_out, nch = len(self.output_names), self.structure.n_channels
+        sites = [(0, n_out - nch + i) for i in range(nch)]
         if self.rider.intrinsic:
-            # T_int = -(K_int_deltadot delta' + K_int_delta delta) + q
-            grad = np.concatenate([grad, [-(out[:, 1] @ d_inj[:, 1]), -(out[:, 3] @ d_inj[:, 1])]])
-        return grad
+            sites += [(1, 1), (1, 3)]
+        return sites
+
+    def injection_gradient(self, output_gradient, K) -> np.ndarray:
+        """Derivative of a cost with respect to the injections ``r_k`` (and ``q_k``).
+
+        One backward pass of the transposed loop (:func:`bikeopt.sensitivity.adjoint_runner`).
+
+        Returns
+        -------
+        ndarray, shape (N, 1 or 2)
+        """
+        back = adjoint_runner(self.structure)
+        _, mu = back(np.zeros(back.nz), np.ascontiguousarray(output_gradient[::-1]),
+                     np.asarray(K, dtype=float), self.P)
+        return mu[::-1]
+
+    def gain_sensitivities(self, out, K) -> np.ndarray:
+        """``d out / d K_i`` for every gain, by running the loop once per gain.
+
+        Changing a gain by ``dK_i`` injects ``-dK_i m_i`` (``m_i`` the signal it multiplies in
+        the nominal run ``out``) where the remnant (or ``q``) enters, so each sensitivity is the
+        response of the same loop, from rest with ``w = 0``, to that injection.
+
+        Returns
+        -------
+        ndarray, shape (N, n_outputs, n_gains)
+        """
+        K = np.asarray(K, dtype=float)
+        N = out.shape[0]
+        cols = []
+        for site, col in self._gain_sites():
+            U = np.zeros((N, self.structure.n_inputs))
+            U[:, 1 + site] = -out[:, col]
+            cols.append(self.run(U, K))
+        return np.stack(cols, axis=2)
+
+    def cost_hessian(self, out, K, output_gradient, output_curvature) -> np.ndarray:
+        """Exact Hessian of a cost ``C(out)`` whose curvature is diagonal in the outputs.
+
+        ``d2C/dK_i dK_j = sum_k J_i' diag(c_k) J_j + g_k' d2out/dK_i dK_j``; the second term
+        is ``-sum_k mu_site(i) dm_i/dK_j + mu_site(j) dm_j/dK_i`` with ``mu`` from one adjoint
+        pass: ``1 + n_gains`` loop runs in all.
+
+        Parameters
+        ----------
+        out : ndarray, shape (N, n_outputs)
+            Nominal outputs at ``K``.
+        output_gradient : ndarray, shape (N, n_outputs)
+            ``dC/dout``.
+        output_curvature : ndarray, shape (N, n_outputs)
+            ``d2C/dout2`` (diagonal).
+
+        Returns
+        -------
+        hessian : ndarray, shape (n_gains, n_gains)
+        jacobian : ndarray, shape (N, n_outputs, n_gains)
+        """
+        J = self.gain_sensitivities(out, K)
+        H = np.einsum("koi,ko,koj->ij", J, output_curvature, J)
+        mu = self.injection_gradient(output_gradient, K)
+        sites = self._gain_sites()
+        # cross[i, j] = sum_k mu_site(i),k * d m_i / d K_j
+        cross = np.array([[mu[:, si] @ J[:, ci, j] for j in range(len(sites))]
+                          for si, ci in sites])
+        return H - cross - cross.T, J
 
     def matrices(self, gains):
         """Dense closed-loop matrices of the step map at ``gains``.

@@ -14,7 +14,6 @@ import numpy as np
 
 from bikeopt.closedloop import ClosedLoop
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensitivity import pairs
 
 DIVERGED = 1e6
 """Outputs larger than this (rad, N m) mean the trial gains destabilised the loop."""
@@ -162,27 +161,20 @@ class GrayBoxCost:
         return grad[self._idx]
 
     def hessian(self, theta) -> np.ndarray:
-        """Exact ``d2V_N/dtheta2`` from second-order sensitivities."""
+        """Exact ``d2V_N/dtheta2``: one run per gain plus one adjoint pass per data run."""
         self.evaluations["hessian"] += 1
         K = self.full_gains(theta)
-        ng, no = len(K), len(self.loop.output_names)
         n = len(self.free)
-        pair_index = {p: c for c, p in enumerate(pairs(ng))}
-        H = np.zeros((ng, ng))
-        for i, U in enumerate(self._inputs):
-            raw = self.loop.run(U, K, order=2)
-            out = raw[:, :no]
+        H = np.zeros((len(K), len(K)))
+        for i, out in enumerate(self._simulate(theta)):
             if self._diverged(out):
                 return np.full((n, n), np.nan)
+            d_out, curv = np.zeros_like(out), np.zeros_like(out)
             for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                J = raw[:, no * (1 + np.arange(ng)) + col] / t.scale
-                second = e @ raw[:, no * (1 + ng + np.arange(len(pair_index))) + col] / t.scale
-                c = 2.0 * t.weight / self.n_samples
-                H += c * (J.T @ J)
-                for (a, b), k in pair_index.items():
-                    H[a, b] += c * second[k]
-                    if a != b:
-                        H[b, a] += c * second[k]
+                c = 2.0 * t.weight / t.scale**2 / self.n_samples
+                d_out[:, col] += c * e * t.scale
+                curv[:, col] += c
+            H += self.loop.cost_hessian(out, K, d_out, curv)[0]
         return H[np.ix_(self._idx, self._idx)]
 
     def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
