@@ -124,3 +124,36 @@ def test_result_round_trips_through_json(tmp_path):
     assert again.provenance["versions"]["casadi"]
     assert again.provenance["seed"] == 0
     assert len(again.starts) == 2
+
+
+@pytest.mark.parametrize("case", ["variable-delay", "cocontraction"])
+def test_cost_hessian_equals_second_order_sensitivities(case):
+    # Two formulations of the exact Hessian: injections + adjoint (used by the fits) against
+    # second-order forward sensitivities of the outputs.
+    from bikeopt.estimation.cost import STEERING_COST
+
+    if case == "cocontraction":
+        loop = ClosedLoop(bicycle.steering_perturbation(), 3.68, riders.cocontraction())
+        truth = np.array([-37.16, 3.81, -48.48, 8.82, -1.04, 9.54, 30.19])  # Table 4.1
+        w = pulls(8.0, amplitude=5.0)
+        terms = STEERING_COST
+    else:
+        loop = ClosedLoop(ON, 2.8, riders.variable_delay())
+        truth = np.array([-68.53, 2.09, -146.29, 22.18, -40.34, 3.52])  # Table 3.3
+        w = pulls(8.0)
+        terms = LATERAL_COST
+    sim = loop.simulate(w, truth * 1.03)
+    cost = GrayBoxCost(loop, [FitRun("r", w, {c: sim[c].copy() for c in ("delta", "phi",
+                                                                         "psi")
+                                              if c in sim.signals})], terms, loop.rider.gain_names)
+    out, jac, hess = loop.derivatives(w, truth, order=2)
+    names = loop.output_names
+    expected = np.zeros((truth.size, truth.size))
+    for t in terms:
+        col = names.index(t.channel)
+        e = (out[:, col] - (cost.runs[0].targets[t.channel] if t.kind == "fit" else 0)) / t.scale
+        J = jac[:, col, :] / t.scale
+        c = 2 * t.weight / cost.n_samples
+        expected += c * (J.T @ J + np.einsum("k,kij->ij", e, hess[:, col] / t.scale))
+    np.testing.assert_allclose(cost.hessian(truth), expected, rtol=1e-8,
+                               atol=1e-10 * np.abs(expected).max())
