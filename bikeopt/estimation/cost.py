@@ -8,7 +8,7 @@ adjoint pass per run, the Hessian from second-order forward sensitivities; both 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -69,11 +69,14 @@ class FitRun:
         Measured disturbance [N or N m].
     targets : dict of str -> ndarray, shape (N,)
         Non-parametric (or measured) outputs to fit, by channel.
+    measured : dict of str -> ndarray, shape (N,)
+        The measured signals of the run, for figures (may be empty).
     """
 
     run_id: str
     w: np.ndarray
     targets: dict
+    measured: dict = field(default_factory=dict)
 
 
 class GrayBoxCost:

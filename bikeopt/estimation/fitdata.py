@@ -122,6 +122,16 @@ def own_outputs(spec: DataSpec, run_id: str, rate: float) -> dict:
     return dict(zip(names, stacked, strict=True))
 
 
+def measured_signals(spec: DataSpec, run_id: str, rate: float, channels) -> dict:
+    """The run's measured signals at ``rate`` (for figures of measured against model)."""
+    from bikeopt.data import resample
+
+    run = cached_dataset(spec.dataset).select(run_id=run_id).runs[0]
+    names = [c for c in channels if c in run.signals]
+    stacked = resample(np.vstack([run[c] for c in names]), run.sample_rate, rate, axis=1)
+    return dict(zip(names, stacked, strict=True))
+
+
 def fit_runs(spec: DataSpec, speed: float, channels) -> tuple[list[FitRun], dict]:
     """The runs of ``spec`` at ``speed`` with their targets for ``channels``.
 
@@ -155,7 +165,8 @@ def fit_runs(spec: DataSpec, speed: float, channels) -> tuple[list[FitRun], dict
             if data is None:
                 continue
             runs.append(FitRun(r["run_id"], np.asarray(data["w"]),
-                               {c: np.asarray(data[c]) for c in channels if c in data}))
+                               {c: np.asarray(data[c]) for c in channels if c in data},
+                               measured_signals(spec, r["run_id"], rate, channels)))
     else:
         dataset = cached_dataset(spec.dataset).resampled(rate)
         for r in chosen:

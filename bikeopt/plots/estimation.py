@@ -13,7 +13,7 @@ _LABEL = {"delta": "steer [rad]", "phi": "roll [rad]", "psi": "heading [rad]",
 
 
 def fit_signals(run, out, names, dt, title="", seconds=10.0):
-    """Parametric (model) against non-parametric (fitted data) signals of one run."""
+    """Parametric (model), non-parametric (fitted) and measured signals of one run."""
     channels = [c for c in ("delta", "phi", "psi", "T_delta") if c in names]
     n = min(len(run.w), int(seconds / dt))
     t = dt * np.arange(n)
@@ -22,6 +22,8 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0):
     axes[0].plot(t, run.w[:n], color="gray")
     axes[0].set_ylabel("w", fontsize=8)
     for ax, c in zip(axes[1:], channels, strict=True):
+        if c in run.measured:
+            ax.plot(t, run.measured[c][:n], color="0.7", lw=1, label="measured")
         if c in run.targets:
             ax.plot(t, run.targets[c][:n], "b", lw=1.5, label="non-parametric")
         ax.plot(t, out[:n, names.index(c)], "r--", lw=1.2, label="parametric")
