@@ -7,14 +7,24 @@ printed here as a one-line error with exit status 2.
 
 from __future__ import annotations
 
-import argparse
+import os
+
+# One BLAS thread: bikeopt's arrays are long vectors where threaded BLAS only adds overhead
+# (a 12,000-sample dot product took 11 ms instead of 2 us on a loaded 2-core machine), and
+# batches parallelize over processes instead. Set before NumPy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
 import importlib
 import sys
 
 from bikeopt import __version__
 from bikeopt.errors import BikeoptError
 
-SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run")
+SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
+               "compare")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -146,7 +146,7 @@ class GrayBoxCost:
             if self._diverged(out):
                 return float("nan")
             for t, e in zip(self.terms, self._residuals(i, out), strict=True):
-                total += t.weight * float(e @ e)
+                total += t.weight * float(np.sum(e * e))  # no BLAS: threads stall under load
         return total / self.n_samples
 
     def gradient(self, theta) -> np.ndarray:

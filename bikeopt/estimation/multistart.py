@@ -111,8 +111,16 @@ def bounds(cost: GrayBoxCost):
 
 
 def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, progress=None):
-    """Solve from ``n_starts`` stable starts; returns the records and the rejected count."""
+    """Solve from ``n_starts`` stable starts; returns the records and the rejected count.
+
+    The starts are solved in order of their initial cost, so the most promising ones come
+    first (what a time-to-best-cost comparison measures); the set itself does not change.
+    """
     starts, rejected = draw_starts(cost, n_starts, seed)
+    if len(starts):
+        initial = np.array([cost.value(x) for x in starts])
+        starts = starts[np.argsort(np.where(np.isfinite(initial), initial, np.inf),
+                                   kind="stable")]
     lower, upper = bounds(cost)
     records = []
     for i, x0 in enumerate(starts):
