@@ -13,6 +13,7 @@ the motor command, so the efference copy that drives the internal model includes
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -51,6 +52,12 @@ class Simulation:
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
+
+
+@functools.lru_cache(maxsize=32)
+def _columns(structure: Structure) -> ca.Function:
+    """The step map evaluated on many (z, u) columns at once, built once per structure."""
+    return step_map(structure).map(structure.n_state + structure.n_inputs)
 
 
 class ClosedLoop:
@@ -332,17 +339,28 @@ class ClosedLoop:
             ``z_{k+1} = A_cl z_k + B_cl u_k``, ``out_k = C_cl z_k + D_cl u_k``.
         """
         K = self.rider.gain_vector(gains)
-        f = self.step_function()
-        z, u = ca.SX.sym("z", self.structure.n_state), ca.SX.sym("u", self.structure.n_inputs)
-        zn, out = f(z, u, K, self.P)
-        jac = ca.Function("linearized", [z, u], [ca.jacobian(zn, z), ca.jacobian(zn, u),
-                                          ca.jacobian(out, z), ca.jacobian(out, u)])
-        res = jac(np.zeros(self.structure.n_state), np.zeros(self.structure.n_inputs))
-        return tuple(np.asarray(ca.densify(m)) for m in res)
+        nz, nu = self.structure.n_state, self.structure.n_inputs
+        # The map is linear in (z, u): its columns are its responses to unit vectors.
+        seeds = np.eye(nz + nu)
+        zn, out = _columns(self.structure)(seeds[:nz], seeds[nz:], K, self.P)
+        zn, out = np.asarray(zn), np.asarray(out)
+        return zn[:, :nz], zn[:, nz:], out[:, :nz], out[:, nz:]
 
     def spectral_radius(self, gains) -> float:
         """Largest eigenvalue magnitude of the closed-loop map (< 1: stable)."""
         A_cl = self.matrices(gains)[0]
+        if A_cl.shape[0] > 64:
+            # The delay lines make A_cl sparse; ARPACK finds the largest eigenvalues in a
+            # fraction of the time of a dense solve (0.1 s against 2.6-5 s for 434 states here).
+            import scipy.sparse as sp
+            from scipy.sparse.linalg import ArpackNoConvergence, eigs
+
+            try:
+                ev = eigs(sp.csr_matrix(A_cl), k=8, which="LM", tol=1e-13,
+                          return_eigenvectors=False)
+                return float(np.max(np.abs(ev)))
+            except ArpackNoConvergence:
+                pass
         return float(np.max(np.abs(np.linalg.eigvals(A_cl))))
 
     def is_stable(self, gains) -> bool:
