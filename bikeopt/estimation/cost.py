@@ -109,6 +109,7 @@ class GrayBoxCost:
         self._inputs = [loop.inputs(r.w) for r in self.runs]
         self.evaluations = {"value": 0, "gradient": 0, "hessian": 0}
         self._last = None
+        self._last_gradient = None
 
     def full_gains(self, theta) -> np.ndarray:
         """All gains of the model with the free ones set to ``theta``."""
@@ -150,8 +151,17 @@ class GrayBoxCost:
         return total / self.n_samples
 
     def gradient(self, theta) -> np.ndarray:
-        """Exact ``dV_N/dtheta`` by the adjoint method."""
+        """Exact ``dV_N/dtheta`` by the adjoint method (the last one is reused: IPOPT asks for
+        the gradient again when it builds the Hessian of the Lagrangian)."""
+        key = tuple(np.asarray(theta, dtype=float))
+        if self._last_gradient is not None and self._last_gradient[0] == key:
+            return self._last_gradient[1].copy()
         self.evaluations["gradient"] += 1
+        grad = self._gradient(theta)
+        self._last_gradient = (key, grad)
+        return grad.copy()
+
+    def _gradient(self, theta) -> np.ndarray:
         K = self.full_gains(theta)
         grad = np.zeros(len(K))
         for i, out in enumerate(self._simulate(theta)):
