@@ -86,7 +86,7 @@ def main():
             e = out[:, 3] - target
             d_out = np.zeros_like(out)
             d_out[:, 3] = 2.0 * e
-            return e @ e, loop.gradient(d, g, d_out, out=out)
+            return np.sum(e * e), loop.gradient(d, g, d_out, out=out)
 
         t_grad = best(cost_and_gradient, repeat=7)
         print(f"{label:22s} {full.structure.n_state:6d} {t_sim * 1e3:8.2f} "

@@ -249,7 +249,9 @@ class ClosedLoop:
         if out is None:
             out = self.run(self.inputs(w, remnant), K)
         mu = self.injection_gradient(output_gradient, K)
-        return np.array([-(out[:, col] @ mu[:, site]) for site, col in self._gain_sites()])
+        sites, cols = zip(*self._gain_sites(), strict=True)
+        # Element-wise products, not BLAS dots: threaded BLAS stalls on strided columns.
+        return -np.einsum("ki,ki->i", out[:, list(cols)], mu[:, list(sites)])
 
     def _gain_sites(self) -> list[tuple[int, int]]:
         """Per gain: (injection input, output column of the signal it multiplies).
@@ -323,8 +325,8 @@ class ClosedLoop:
         mu = self.injection_gradient(output_gradient, K)
         sites = self._gain_sites()
         # cross[i, j] = sum_k mu_site(i),k * d m_i / d K_j
-        cross = np.array([[mu[:, si] @ J[:, ci, j] for j in range(len(sites))]
-                          for si, ci in sites])
+        sidx, cidx = (list(v) for v in zip(*sites, strict=True))
+        cross = np.einsum("ki,kij->ij", mu[:, sidx], J[:, cidx, :])
         return H - cross - cross.T, J
 
     def matrices(self, gains):
