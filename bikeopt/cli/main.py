@@ -24,7 +24,7 @@ from bikeopt import __version__
 from bikeopt.errors import BikeoptError
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
-               "compare")
+               "compare", "reproduce")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -71,7 +71,7 @@ def vaf_boxplot(results, channels=("delta", "phi")):
     for ax, c in zip(axes.flat, channels, strict=True):
         data = [[r.vaf[c] for r in results if r.problem["speed"] == v
                  and np.isfinite(r.vaf.get(c, np.nan))] for v in speeds]
-        ax.boxplot(data, labels=[f"{v:g}" for v in speeds])
+        ax.boxplot(data, tick_labels=[f"{v:g}" for v in speeds])
         ax.set_xlabel("speed [m/s]")
         ax.set_ylabel(f"VAF {c} [%]")
         ax.grid(alpha=0.3)

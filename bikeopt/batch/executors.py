@@ -1,0 +1,177 @@
+"""Where the tasks of a batch run: local worker processes or a dask.distributed cluster.
+
+- Local (default): a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
+  (default: every core), started with ``spawn`` (a clean interpreter: forking a parent that
+  holds threads and CasADi state is unsafe).
+- ``scheduler="ADDRESS"``: the same tasks go to a running dask.distributed scheduler through
+  ``Client(address).get_executor()``; the workers must have bikeopt installed and see the data.
+- ``scheduler="local"``: a :class:`distributed.LocalCluster` of ``workers`` single-threaded
+  worker processes is started for the batch and closed afterwards.
+
+Processes, never threads: IPOPT with MUMPS is not thread-safe (casadi#3456). Every worker runs
+with one BLAS thread (``OPENBLAS_NUM_THREADS=1`` and friends; Dask's nanny sets the same), so a
+fit's numbers are the same in any executor and for any number of workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+from bikeopt.errors import BikeoptInputError
+
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def available_cores() -> int:
+    """Cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class ExecutorSpec:
+    """How to run a batch.
+
+    Attributes
+    ----------
+    workers : int or None
+        Local worker processes (or LocalCluster workers); default: every core.
+    scheduler : str or None
+        ``None`` (local processes), ``"local"`` (a LocalCluster) or the address of a running
+        dask.distributed scheduler, e.g. ``tcp://10.0.0.5:8786``.
+    connect_timeout : float
+        Seconds to wait for a remote scheduler [s].
+    """
+
+    workers: int | None = None
+    scheduler: str | None = None
+    connect_timeout: float = 20.0
+
+    def __post_init__(self):
+        if self.workers is not None and (not isinstance(self.workers, int)
+                                         or isinstance(self.workers, bool) or self.workers < 1):
+            raise BikeoptInputError("--workers", self.workers, "a whole number >= 1")
+        if self.scheduler is not None and not str(self.scheduler).strip():
+            raise BikeoptInputError("--scheduler", self.scheduler,
+                                    "'local' or a scheduler address such as tcp://host:8786")
+        if self.scheduler not in (None, "local") and self.workers is not None:
+            raise BikeoptInputError("--workers", self.workers, "no --workers with a remote "
+                                    "--scheduler (its cluster decides the workers)")
+
+    @property
+    def local_machine(self) -> bool:
+        """Whether the workers run on this machine (they then share its caches)."""
+        return self.scheduler in (None, "local")
+
+
+class Pool:
+    """A running executor: submit tasks, know how many to keep in flight, restart after a crash.
+
+    Attributes
+    ----------
+    description : str
+        For the summary, e.g. ``2 local processes``.
+    """
+
+    def __init__(self, spec: ExecutorSpec):
+        self.spec = spec
+        self._executor = self._client = self._cluster = None
+        self.description = ""
+
+    def start(self) -> Pool:
+        spec = self.spec
+        if spec.scheduler is None:
+            n = spec.workers or available_cores()
+            self._executor = ProcessPoolExecutor(
+                max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+            self.description = f"{n} local process{'es' if n > 1 else ''}"
+            self._local_workers = n
+            return self
+        from distributed import Client, LocalCluster
+
+        if spec.scheduler == "local":
+            n = spec.workers or available_cores()
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                         dashboard_address=None)
+            self._client = Client(self._cluster)
+            self.description = f"Dask LocalCluster of {n} worker{'s' if n > 1 else ''}"
+        else:
+            try:
+                self._client = Client(spec.scheduler, timeout=spec.connect_timeout)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise BikeoptInputError(
+                    "--scheduler", spec.scheduler, "the address of a running dask.distributed "
+                    f"scheduler ({type(exc).__name__}: {exc})") from None
+            self.description = f"Dask scheduler {spec.scheduler}"
+        self._executor = self._client.get_executor(pure=False)
+        return self
+
+    def capacity(self) -> int:
+        """Tasks to keep in flight: one per worker process (per Dask worker thread)."""
+        if self._client is None:
+            return self._local_workers
+        workers = self._client.scheduler_info().get("workers", {})
+        return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+
+    def submit(self, fn, *args):
+        return self._executor.submit(fn, *args)
+
+    @property
+    def restartable(self) -> bool:
+        """Local process pools break when a worker dies and are restarted; Dask reschedules."""
+        return self._client is None
+
+    def restart(self) -> None:
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        self.start()
+
+    def close(self, abort: bool = False) -> None:
+        """Shut down; ``abort`` (an exception or Ctrl-C) also stops running local fits."""
+        if self._executor is not None:
+            if abort and self._client is None:
+                # ProcessPoolExecutor has no public way to stop running work before 3.14.
+                for process in list(getattr(self._executor, "_processes", {}).values()):
+                    process.terminate()
+            if self._client is None:
+                self._executor.shutdown(wait=not abort, cancel_futures=True)
+            else:
+                self._executor.shutdown(wait=False)  # ClientExecutor: pending work cancelled
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+        self._executor = self._client = self._cluster = None
+
+
+@contextlib.contextmanager
+def _single_blas_thread():
+    """Spawned workers inherit one BLAS thread (the parent's own BLAS is already running)."""
+    saved = {k: os.environ.get(k) for k in BLAS_THREADS}
+    os.environ.update({k: "1" for k in BLAS_THREADS})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
+def open_pool(spec: ExecutorSpec):
+    """Start the executor of ``spec`` for the duration of a ``with`` block."""
+    with _single_blas_thread():
+        pool = Pool(spec).start()
+        try:
+            yield pool
+        except BaseException:
+            pool.close(abort=True)
+            raise
+        pool.close()

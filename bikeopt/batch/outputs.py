@@ -1,0 +1,67 @@
+"""What a finished batch writes beside its fits: tables per model and summary figures."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Path]:
+    """Tables like Tables 3.2-3.4 / 4.1 per rider model, gains against speed, VAF box plots.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Finished fits of one batch (any models, conditions and speeds).
+    out : str or Path
+        Output folder: ``table_<model>.csv`` / ``.md`` and ``figures/`` go there.
+    figures : bool
+        Also draw ``figures/gains_vs_speed_<model>.png`` (and ``vaf_boxplot.png`` for the
+        cocontraction model) from the fits with a converged start.
+    log : file
+        Where a figure that cannot be drawn is reported.
+
+    Returns
+    -------
+    list of Path
+    """
+    from bikeopt.estimation.tables import write_tables
+
+    out = Path(out)
+    paths = []
+    for model in sorted({r.problem["model"] for r in results}):
+        group = [r for r in results if r.problem["model"] == model]
+        paths += write_tables(group, out / f"table_{model.replace('-', '_')}")
+        group = [r for r in group if r.succeeded]  # a fit without estimates has nothing to plot
+        if figures and group:
+            from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
+
+            paths += _figure(lambda g=group, m=model: gains_vs_speed(g, f"{m}: gains against "
+                                                                     "speed"),
+                             out / "figures" / f"gains_vs_speed_{model}.png", log)
+            if model == "cocontraction":
+                paths += _figure(lambda g=group: vaf_boxplot(g),
+                                 out / "figures" / "vaf_boxplot.png", log)
+    return paths
+
+
+def _figure(draw, path: Path, log) -> list[Path]:
+    """Draw and save one summary figure; a broken figure is reported, the fits are kept."""
+    from bikeopt.plots import save
+
+    try:
+        return [save(draw(), path)]
+    except Exception as exc:  # figures come last: never lose a finished batch to one
+        print(f"bikeopt: figure {path.name} not drawn ({type(exc).__name__}: {exc})",
+              file=log)
+        return []
+
+
+def fit_lines(results) -> list[str]:
+    """One line per fit: cost, starts at the best cost, estimates."""
+    lines = []
+    for r in results:
+        est = ", ".join(f"{k}={v:.4g}" for k, v in r.estimates.items())
+        lines.append(f"  {r.problem['name']}: V_N={r.cost:.4g}, {r.n_at_best}/{len(r.starts)} "
+                     f"starts at best; {est}")
+    return lines

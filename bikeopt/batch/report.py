@@ -1,0 +1,260 @@
+"""Reproduction of the thesis's tables on the built-in data: run, collect, validate, report.
+
+The thesis's problem files (``problems/``) are run as one batch (so the workers stay busy
+across files) into ``OUT/<problem file stem>/`` (the layout of ``bikeopt run``: ``fits/``,
+tables, ``figures/``), then Table 3.1 is evaluated without fitting (:func:`validation_vafs`)
+and ``OUT/report.md`` sets every number beside the thesis's (:mod:`bikeopt.batch.thesis`).
+Everything is resumable: finished fits are kept, so the command can be stopped and rerun, and
+``report_only`` rebuilds the report from the stored fits.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.batch.store import TaskStore, durable_write
+from bikeopt.batch.tasks import expand
+from bikeopt.errors import BikeoptInputError
+
+
+@dataclass(frozen=True)
+class Part:
+    """One thesis table and the problem file that reproduces it."""
+
+    table: str
+    stem: str
+    title: str
+
+
+PARTS = (
+    Part("3.2", "zero_delay_lateral", "Zero delay model"),
+    Part("3.3", "variable_delay_lateral", "Variable delay model"),
+    Part("3.4", "vdrop_lateral", "VDROP model"),
+    Part("D.1", "vdrop_no_steer_rate", "VDROP without steer-rate feedback"),
+    Part("4.1", "cocontraction_steering", "Cocontraction model, 14 riders"),
+)
+"""Table 3.1 comes from the fits of Table 3.4 (haptics on with torque feedback)."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The tasks of a reproduction and where each part's files go.
+
+    Attributes
+    ----------
+    parts : tuple of Part
+    tasks : tuple of Task
+    outs : dict
+        Problem file path -> output folder.
+    out : Path
+        Root folder of the reproduction (``report.md`` goes there).
+    """
+
+    parts: tuple
+    tasks: tuple
+    outs: dict
+    out: Path
+
+    def tasks_of(self, part: Part) -> list:
+        return [t for t in self.tasks if Path(t.source).stem == part.stem]
+
+    def folder(self, part: Part) -> Path:
+        return self.out / part.stem
+
+
+def plan(problems="problems", out="results/reproduction", only=None, changes=None,
+         figure: bool = True, provenance: dict | None = None) -> Plan:
+    """The tasks of the reproduction.
+
+    Parameters
+    ----------
+    problems : str or Path
+        Folder of the thesis's problem files.
+    out : str or Path
+        Root output folder.
+    only : sequence of str, optional
+        Problem file stems or table numbers (``3.4``, ``D.1``) to include; default all.
+    changes : dict, optional
+        Problem fields to change in every task (``starts``, ``seed``).
+    """
+    from bikeopt.estimation.problem import load_problem_file
+
+    parts = PARTS
+    if only:
+        known = {p.stem for p in PARTS} | {p.table for p in PARTS}
+        bad = [o for o in only if o not in known]
+        if bad:
+            raise BikeoptInputError("--only", bad[0], f"problem file stems or tables of "
+                                    f"{', '.join(p.table + ' (' + p.stem + ')' for p in PARTS)}")
+        parts = tuple(p for p in PARTS if p.stem in only or p.table in only)
+    out = Path(out)
+    tasks, outs = [], {}
+    for part in parts:
+        pfile = load_problem_file(Path(problems) / f"{part.stem}.py")
+        tasks += expand(pfile, changes=changes, figure=figure, provenance=provenance)
+        outs[str(pfile.path)] = out / part.stem
+    tasks = [replace(t, index=k) for k, t in enumerate(tasks)]
+    return Plan(parts=parts, tasks=tuple(tasks), outs=outs, out=out)
+
+
+def collect(p: Plan) -> dict:
+    """Valid stored results of every part: ``stem -> [(task, FitResult)]`` in task order."""
+    found = {}
+    for part in p.parts:
+        store = TaskStore(p.folder(part))
+        rows = []
+        for t in p.tasks_of(part):
+            check = store.check(t)
+            if check.state == "done":
+                rows.append((t, check.result))
+        found[part.stem] = rows
+    return found
+
+
+def run(p: Plan, spec: ExecutorSpec | None = None, resume: bool = True, progress: bool = True,
+        figures: bool = True, log=sys.stderr):
+    """Fit every task of ``p`` (one batch) and write each part's tables and figures."""
+    from bikeopt.batch.outputs import write_outputs
+    from bikeopt.batch.runner import run_batch
+
+    summary = run_batch(list(p.tasks), p.outs, spec, resume=resume, progress=progress, log=log)
+    for part, rows in collect(p).items():
+        if rows:
+            write_outputs([r for _, r in rows], p.out / part, figures=figures)
+    return summary
+
+
+def validation_vafs(problem, estimates: dict) -> dict:
+    """Table 3.1 for one speed: VAFs of the training estimates on the validation subset.
+
+    The cost of ``problem`` is built on the validation subset's median rider (its
+    non-parametric outputs, ``DataSpec(subset="validation")``) and its outputs are simulated at
+    the training estimates; no fitting.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+        The training problem (VDROP, haptics on with torque feedback, in the thesis).
+    estimates : dict
+        Its estimated free gains.
+
+    Returns
+    -------
+    dict
+        ``vaf`` (energy form, eq. 3.13, [%], by ``phi``, ``delta``, ``psi``) and ``data``
+        (rider, runs of the validation subset).
+    """
+    from bikeopt.estimation.fit import vaf_energy
+
+    validation = problem.with_changes(data=replace(problem.data, subset="validation"))
+    cost, info = validation.build()
+    missing = [g for g in cost.free if g not in estimates]
+    if missing:
+        raise BikeoptInputError("estimates", sorted(estimates), f"a value for {missing[0]}",
+                                problem.name)
+    outputs = cost.outputs(np.array([estimates[g] for g in cost.free]))
+    names = cost.loop.output_names
+    return {"vaf": {c: vaf_energy(cost.runs, outputs, names, c) for c in ("phi", "delta", "psi")},
+            "data": info}
+
+
+def table_3_1(p: Plan, found: dict) -> list[dict]:
+    """Rows of Table 3.1 from the stored VDROP fits (haptics on with torque feedback)."""
+    rows = []
+    for task, result in found.get("vdrop_lateral", []):
+        if task.problem.condition != "haptics-on" or not result.succeeded:
+            continue
+        row = validation_vafs(task.problem, result.estimates)
+        rows.append({"speed": task.problem.speed, **row})
+    if rows:
+        text = json.dumps(rows, indent=2, default=float) + "\n"
+        durable_write(p.out / "table_3_1.json", text.encode())
+    return rows
+
+
+@functools.lru_cache(maxsize=4)
+def _truth_file(dataset: str, fir: str | None) -> dict:
+    """``truth.json`` of a dataset, found through its FIR results (no signal is loaded)."""
+    from bikeopt.estimation.fitdata import fir_folder
+
+    summary = json.loads((fir_folder(dataset, fir) / "fir.json").read_text())
+    path = Path(summary["dataset"]["path"]) / "truth.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def truth_of(result) -> dict | None:
+    """The gains that generated the fitted run (synthetic data), or None."""
+    data = result.problem["data"]
+    runs = result.diagnostics.get("data", {}).get("runs") or []
+    truth = _truth_file(data["dataset"], data.get("fir"))
+    if not runs or runs[0] not in truth.get("runs", {}):
+        return None
+    return dict(truth["runs"][runs[0]]["gains"])
+
+
+def generator_settings(found: dict) -> dict:
+    """Generator settings of the datasets behind the stored fits, by dataset name."""
+    settings = {}
+    for rows in found.values():
+        for _, r in rows[:1]:
+            data = r.problem["data"]
+            truth = _truth_file(data["dataset"], data.get("fir"))
+            if truth:
+                settings[data["dataset"]] = truth.get("generator", {}).get("settings", {})
+    return settings
+
+
+def estimate(p: Plan, found: dict, workers: int) -> list[str]:
+    """Remaining work: tasks left per part and a time estimate from the fits already stored.
+
+    Fits of the same model and condition are assumed to take as long as the stored ones
+    (mean worker wall time); parts with no stored fit of that model are not estimated.
+    """
+    seconds = defaultdict(list)
+    for rows in found.values():
+        for _, r in rows:
+            key = (r.problem["model"], r.problem["condition"])
+            seconds[key].append(r.diagnostics.get("wall_seconds") or np.nan)
+    by_model = defaultdict(list)
+    for (model, _), s in seconds.items():
+        by_model[model] += s
+    lines, total, unknown = [], 0.0, 0
+    for part in p.parts:
+        done = {t.task_id for t, _ in found.get(part.stem, [])}
+        left = [t for t in p.tasks_of(part) if t.task_id not in done]
+        part_s = 0.0
+        for t in left:
+            s = seconds.get((t.problem.model, t.problem.condition)) or by_model.get(
+                t.problem.model)
+            if s:
+                part_s += float(np.nanmean(s))
+            else:
+                unknown += 1
+        total += part_s
+        lines.append(f"  Table {part.table} ({part.stem}): {len(done)} of "
+                     f"{len(p.tasks_of(part))} fits stored, {len(left)} to do"
+                     + (f", about {part_s / 60:.0f} min of one core" if left and part_s else ""))
+    if total == 0 and unknown:
+        lines.append(f"no estimate yet: {unknown} fits of models with no stored fit to time")
+    else:
+        lines.append(f"estimated remaining wall time on {workers} worker(s): about "
+                     f"{total / workers / 60:.0f} min"
+                     + (f" (+ {unknown} fits of models not yet timed)" if unknown else ""))
+    return lines
+
+
+def write_report(p: Plan, found: dict, rows_3_1: list, summary=None) -> Path:
+    """Write ``OUT/report.md`` (see :mod:`bikeopt.batch.report_md`)."""
+    from bikeopt.batch.report_md import render
+
+    truths = {part.stem: [truth_of(r) for _, r in found.get(part.stem, [])] for part in p.parts}
+    text = render(p, found, truths, rows_3_1, generator_settings(found), summary)
+    return durable_write(p.out / "report.md", text.encode())

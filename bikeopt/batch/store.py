@@ -1,0 +1,223 @@
+"""Persistence of a batch: one file per finished task, written atomically and checked on resume.
+
+Layout of an output folder ``OUT``:
+
+- ``OUT/fits/<task id>.json``: the :class:`~bikeopt.estimation.result.FitResult` of a finished
+  task (readable by ``FitResult.load``), with the task's provenance and, in
+  ``provenance["batch"]["result_sha256"]``, a checksum of its numbers;
+- ``OUT/fits/<task id>.failed.json``: a task that raised (error, traceback, worker);
+- ``OUT/figures/fit_<task id>.png``: its figure.
+
+Every file is written to a temporary name, flushed to disk (``fsync``) and renamed over the
+target, so a run killed at any moment (SIGKILL or power loss included) leaves either the old
+file, the new one or none, never half of one. A file that is nevertheless truncated or altered
+(a full disk, a bad copy, a hand edit) fails the checks of :meth:`TaskStore.check` and its task is
+done again. The checksum covers the deterministic content (estimates, costs, CVs, VAFs, every
+start without its timing, the problem, the data used); two runs of the same task give the same
+checksum whatever executor or number of workers ran them (:func:`result_digest`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from bikeopt.errors import BikeoptInputError
+
+TIMING_KEYS = ("wall_seconds",)
+"""Diagnostics that depend on the machine, left out of the checksum."""
+
+
+def durable_write(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically and durably (temporary file, fsync, rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    # The rename itself survives a power loss only once the folder is synced.
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    return path
+
+
+def _canonical(obj) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def normalized(obj):
+    """``obj`` as it reads back from JSON (tuples become lists, NaN and infinities None)."""
+    from bikeopt.estimation.result import _clean
+
+    return json.loads(json.dumps(_clean(obj)))
+
+
+def result_digest(result: dict) -> str:
+    """SHA-256 of the deterministic content of a result dict (``FitResult.to_dict()``).
+
+    Left out: ``provenance`` (command line, versions, task id), the wall time in
+    ``diagnostics`` and every start's ``seconds``.
+    """
+    content = {k: v for k, v in result.items() if k != "provenance"}
+    content["diagnostics"] = {k: v for k, v in result.get("diagnostics", {}).items()
+                              if k not in TIMING_KEYS}
+    content["starts"] = [{k: v for k, v in s.items() if k != "seconds"}
+                         for s in result.get("starts", [])]
+    return hashlib.sha256(_canonical(normalized(content))).hexdigest()
+
+
+@dataclass(frozen=True)
+class Check:
+    """State of a task's file.
+
+    Attributes
+    ----------
+    state : {"done", "missing", "corrupt", "changed"}
+        ``corrupt``: unreadable, truncated or failing its checksum; ``changed``: a valid result
+        of a different problem (the problem file or the options changed since) or of other
+        data.
+    reason : str
+    result : FitResult or None
+        The stored result when ``done``.
+    """
+
+    state: str
+    reason: str = ""
+    result: object = None
+
+
+class TaskStore:
+    """The files of one output folder (see the module docstring).
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder; ``fits/`` and ``figures/`` are created inside.
+    """
+
+    def __init__(self, out):
+        self.out = Path(out)
+        self.fits = self.out / "fits"
+        self.figures = self.out / "figures"
+
+    def result_path(self, task_id: str) -> Path:
+        return self.fits / f"{task_id}.json"
+
+    def failed_path(self, task_id: str) -> Path:
+        return self.fits / f"{task_id}.failed.json"
+
+    def figure_path(self, task_id: str) -> Path:
+        return self.figures / f"fit_{task_id}.png"
+
+    def check(self, task, data_sha256: str | None = None) -> Check:
+        """Whether ``task`` has a valid stored result (see :class:`Check`).
+
+        ``data_sha256``: the current hash of the task's data (see
+        :func:`bikeopt.batch.tasks.data_identity`); a result fitted to other data is
+        ``changed``.
+        """
+        from bikeopt.estimation.result import FitResult
+
+        path = self.result_path(task.task_id)
+        if not path.is_file():
+            return Check("missing")
+        try:
+            raw = json.loads(path.read_text())
+            result = FitResult.load(path)
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+            return Check("corrupt", f"unreadable ({type(exc).__name__}: {exc})")
+        if not isinstance(raw, dict):
+            return Check("corrupt", "not a JSON object")
+        stored = (raw.get("provenance") or {}).get("batch", {}).get("result_sha256")
+        if stored is not None and stored != result_digest(raw):
+            return Check("corrupt", "its content does not match its checksum")
+        if raw.get("problem") != normalized(task.problem.to_dict()):
+            return Check("changed", "it holds a fit of different problem settings")
+        seen = ((raw.get("provenance") or {}).get("data") or {}).get("fir_sha256")
+        if data_sha256 is not None and seen is not None and seen != data_sha256:
+            return Check("changed", "it was fitted to other data (the dataset or its "
+                         "non-parametric outputs changed since)")
+        return Check("done", "" if stored else "written without a checksum", result)
+
+    def save_result(self, task, result: dict, outcome=None) -> Path:
+        """Persist a finished task (its checksum and batch provenance added)."""
+        result = dict(result)
+        provenance = dict(result.get("provenance") or {})
+        provenance["batch"] = {"result_sha256": result_digest(result),
+                               "worker": getattr(outcome, "worker", ""),
+                               "worker_seconds": getattr(outcome, "seconds", None)}
+        result["provenance"] = provenance
+        path = durable_write(self.result_path(task.task_id),
+                             (json.dumps(normalized(result), indent=2) + "\n").encode())
+        with contextlib.suppress(FileNotFoundError):
+            self.failed_path(task.task_id).unlink()
+        return path
+
+    def save_failure(self, task, error: str, trace: str = "", worker: str = "") -> Path:
+        """Record a failed task; the latest attempt wins, so an older result is removed."""
+        record = {"task_id": task.task_id, "problem": normalized(task.problem.to_dict()),
+                  "error": error, "traceback": trace, "worker": worker,
+                  "provenance": normalized(task.full_provenance())}
+        path = durable_write(self.failed_path(task.task_id),
+                             (json.dumps(record, indent=2) + "\n").encode())
+        with contextlib.suppress(FileNotFoundError):
+            self.result_path(task.task_id).unlink()
+        return path
+
+    def save_figure(self, task_id: str, png: bytes) -> Path:
+        return durable_write(self.figure_path(task_id), png)
+
+    def clean_temporaries(self) -> list[Path]:
+        """Remove temporary files left by killed runs (those of live processes are kept)."""
+        removed = []
+        for folder in (self.fits, self.figures):
+            for tmp in folder.glob(".*.tmp*") if folder.is_dir() else ():
+                pid = tmp.name.rsplit(".tmp", 1)[-1]
+                if pid.isdigit() and _alive(int(pid)):
+                    continue
+                with contextlib.suppress(FileNotFoundError):
+                    tmp.unlink()
+                    removed.append(tmp)
+        return removed
+
+    @contextlib.contextmanager
+    def lock(self):
+        """Hold ``OUT/.batch.lock`` for the run: two runs on one folder would do tasks twice.
+
+        The kernel releases the lock when the process dies, SIGKILL included.
+        """
+        self.out.mkdir(parents=True, exist_ok=True)
+        fh = open(self.out / ".batch.lock", "w")
+        try:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise BikeoptInputError("--out", str(self.out),
+                                        "a folder no other batch is writing to (another "
+                                        "bikeopt run holds its lock)") from None
+            yield self
+        finally:
+            fh.close()
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -1,0 +1,64 @@
+"""``bikeopt reproduce``: the thesis's tables on the built-in data, with a comparison report."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the thesis's tables into results/",
+                       description="Fit the thesis's problem files (Tables 3.2, 3.3, 3.4, D.1, "
+                       "4.1) as one resumable batch, evaluate Table 3.1 on the validation "
+                       "subset, and write a Markdown report beside the thesis's numbers.")
+    p.add_argument("--problems", default="problems", help="folder of the thesis's problem "
+                   "files (default problems)")
+    p.add_argument("--out", default="results/reproduction",
+                   help="output folder (default results/reproduction)")
+    p.add_argument("--only", metavar="LIST",
+                   help="comma-separated tables (3.4,D.1) or problem file stems to include")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: every core)")
+    p.add_argument("--scheduler", metavar="ADDRESS|local",
+                   help="a dask.distributed scheduler address, or 'local' for a LocalCluster")
+    p.add_argument("--no-resume", action="store_true",
+                   help="fit everything again (default: keep valid stored fits)")
+    p.add_argument("--status", action="store_true",
+                   help="only print what is stored, what is left and an estimate of the time")
+    p.add_argument("--report-only", action="store_true",
+                   help="no fitting: rebuild Table 3.1 and the report from the stored fits")
+    p.add_argument("--starts", type=int, help="starts per fit (default: each problem's)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bikeopt.batch import report
+    from bikeopt.batch.executors import ExecutorSpec, available_cores
+    from bikeopt.errors import BikeoptInputError
+
+    if args.starts is not None and args.starts < 1:
+        raise BikeoptInputError("--starts", args.starts, "at least 1")
+    spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
+    only = [s.strip() for s in args.only.split(",")] if args.only else None
+    changes = {"starts": args.starts} if args.starts is not None else None
+    plan = report.plan(args.problems, args.out, only=only, changes=changes,
+                       figure=not args.no_figures, provenance={"command": " ".join(sys.argv)})
+    if args.status:
+        for line in report.estimate(plan, report.collect(plan),
+                                    args.workers or available_cores()):
+            print(line)
+        return 0
+    summary = None
+    if not args.report_only:
+        summary = report.run(plan, spec, resume=not args.no_resume,
+                             progress=not args.no_progress, figures=not args.no_figures)
+        for line in summary.lines():
+            print(line)
+    found = report.collect(plan)
+    rows = report.table_3_1(plan, found)
+    path = report.write_report(plan, found, rows, summary)
+    for line in report.estimate(plan, found, args.workers or available_cores()):
+        print(line)
+    print(f"wrote {path}")
+    return 1 if summary is not None and summary.failed else 0

@@ -1,0 +1,100 @@
+"""Batch tasks and options without fitting: grid expansion, task ids, input errors, locks."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+from bikeopt.batch import ExecutorSpec, TaskStore, expand, run_batch
+from bikeopt.batch.executors import Pool
+from bikeopt.batch.tasks import Task
+from bikeopt.cli.main import main
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.problem import lateral, load_problem_file
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+
+
+def test_a_grid_expands_to_the_problem_files_problems_with_their_names_as_ids():
+    pfile = load_problem_file(PROBLEMS / "vdrop_lateral.py")
+    tasks = expand(pfile, changes={"seed": 7})
+    problems = [p.with_changes(seed=7) for p in pfile.problems()]  # ProblemFile's own expansion
+    assert [t.problem for t in tasks] == problems
+    assert len(tasks) == 12 and [t.index for t in tasks] == list(range(12))
+    # Ids are the file names the sequential `bikeopt run` used (results stay resumable).
+    assert [t.task_id for t in tasks] == [p.name.replace("/", "_") for p in problems]
+    assert tasks[0].task_id == "vdrop_haptics-on_2.8" and tasks[0].seed == 7
+    assert dict(tasks[5].point) == {"condition": "no-torque-feedback", "speed": 3.6}
+    assert tasks[0].full_provenance()["problem_sha256"] == pfile.sha256
+
+
+def test_overrides_narrow_the_grid():
+    pfile = load_problem_file(PROBLEMS / "vdrop_lateral.py")
+    tasks = expand(pfile, {"speed": [3.6], "condition": ["haptics-off", "haptics-on"]})
+    assert [t.task_id for t in tasks] == ["vdrop_haptics-off_3.6", "vdrop_haptics-on_3.6"]
+
+
+def test_grid_points_with_the_same_problem_name_get_distinct_stable_ids(tmp_path):
+    path = tmp_path / "seeds.py"
+    path.write_text("from bikeopt.estimation.problem import lateral\n"
+                    "GRID = {'seed': [0, 1, 2]}\n"
+                    "def problem(seed=0):\n"
+                    "    return lateral('zero-delay', 'haptics-on', 2.8, seed=seed)\n")
+    first = [t.task_id for t in expand(load_problem_file(path))]
+    again = [t.task_id for t in expand(load_problem_file(path))]
+    assert first == again and len(set(first)) == 3
+    assert all(i.startswith("zero-delay_haptics-on_2.8__") for i in first)
+
+
+def test_a_factory_that_returns_no_problem_is_an_input_error(tmp_path):
+    path = tmp_path / "bad.py"
+    path.write_text("def problem():\n    return 42\n")
+    with pytest.raises(BikeoptInputError, match="IdentificationProblem"):
+        expand(load_problem_file(path))
+
+
+def test_workers_must_be_at_least_one():
+    with pytest.raises(BikeoptInputError, match="--workers"):
+        ExecutorSpec(workers=0)
+
+
+def test_workers_cannot_be_given_with_a_remote_scheduler():
+    with pytest.raises(BikeoptInputError, match="--workers"):
+        ExecutorSpec(workers=2, scheduler="tcp://10.0.0.5:8786")
+
+
+def test_an_empty_scheduler_is_an_input_error():
+    with pytest.raises(BikeoptInputError, match="--scheduler"):
+        ExecutorSpec(scheduler=" ")
+
+
+def test_an_unreachable_scheduler_is_an_input_error():
+    with pytest.raises(BikeoptInputError, match="--scheduler.*running dask.distributed"):
+        Pool(ExecutorSpec(scheduler="tcp://127.0.0.1:9", connect_timeout=0.5)).start()
+
+
+def test_duplicate_task_ids_are_refused(tmp_path):
+    p = lateral("zero-delay", "haptics-on", 2.8)
+    with pytest.raises(BikeoptInputError, match="unique task ids"):
+        run_batch([Task("a", 0, p), Task("a", 1, p.with_changes(speed=3.6))], tmp_path)
+
+
+def test_a_folder_another_batch_is_writing_to_is_refused(tmp_path):
+    with TaskStore(tmp_path).lock(), pytest.raises(BikeoptInputError, match="--out"):
+        run_batch([Task("a", 0, lateral("zero-delay", "haptics-on", 2.8))], tmp_path)
+
+
+def test_run_refuses_zero_starts(capsys):
+    assert main(["run", str(PROBLEMS / "vdrop_lateral.py"), "--starts", "0"]) == 2
+    assert "--starts = 0; expected at least 1" in capsys.readouterr().err
+
+
+def test_temporaries_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):
+    store = TaskStore(tmp_path)
+    store.fits.mkdir(parents=True)
+    dead = store.fits / ".a.json.tmp999999999"  # above Linux's largest pid
+    live = store.fits / f".b.json.tmp{os.getpid()}"
+    dead.write_text("{")
+    live.write_text("{")
+    assert store.clean_temporaries() == [dead]
+    assert live.exists() and not dead.exists()
