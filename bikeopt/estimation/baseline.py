@@ -193,15 +193,10 @@ class PenalizedCost:
 
 
 def gene_box(cost) -> tuple[np.ndarray, np.ndarray]:
-    """Where the GA's genes live: each gain's start box clipped to its bounds (as multistart)."""
-    rider = cost.loop.rider
-    lo, hi = [], []
-    for g in cost.free:
-        blo, bhi = rider.bounds_of(g)
-        slo, shi = rider.start_box_of(g)
-        lo.append(max(blo, slo))
-        hi.append(min(bhi, shi))
-    return np.array(lo), np.array(hi)
+    """Where the GA's genes live: the same box as the IPOPT starts."""
+    from bikeopt.estimation.multistart import start_box
+
+    return start_box(cost)
 
 
 def _rank_sus(fitness, num_parents, ga):

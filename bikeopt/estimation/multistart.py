@@ -51,6 +51,18 @@ class StartRecord:
     seconds: float
 
 
+def start_box(cost: GrayBoxCost) -> tuple[np.ndarray, np.ndarray]:
+    """Each free gain's start box clipped to its bounds: where starts (and GA genes) live."""
+    rider = cost.loop.rider
+    lo, hi = [], []
+    for g in cost.free:
+        blo, bhi = rider.bounds_of(g)
+        slo, shi = rider.start_box_of(g)
+        lo.append(max(blo, slo))
+        hi.append(min(bhi, shi))
+    return np.array(lo), np.array(hi)
+
+
 def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 200):
     """Stable space-filling starts for the free gains.
 
@@ -60,13 +72,7 @@ def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 2
     rejected : int
         Candidates set aside because their closed loop was unstable.
     """
-    rider = cost.loop.rider
-    lo, hi = [], []
-    for g in cost.free:
-        blo, bhi = rider.bounds_of(g)
-        slo, shi = rider.start_box_of(g)
-        lo.append(max(blo, slo))
-        hi.append(min(bhi, shi))
+    lo, hi = start_box(cost)
     sampler = qmc.LatinHypercube(d=len(cost.free), seed=np.random.default_rng(seed))
     starts, rejected = [], 0
     for _ in range(max_rounds):
