@@ -12,10 +12,9 @@ Run: python benchmarks/bench_closedloop.py
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import scipy.signal as sig
+from timing import best  # benchmarks/timing.py, beside this script
 
 from bikeopt import bicycle, riders
 from bikeopt.closedloop import ClosedLoop
@@ -35,15 +34,8 @@ GAINS[("dop", "off")] = GAINS[("zero-delay", "off")]
 COCON = [-37.16, 3.81, -48.48, 8.82, -1.04, 9.54, 30.19]        # Table 4.1, 3.68 m/s
 
 
-def best(fn, repeat=5):
-    for _ in range(3):  # warm-up: compilation, caches, allocator
-        fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
+def best_of(fn, repeat=5):
+    return best(fn, repeat, warmup=3)
 
 
 def main():
@@ -65,17 +57,17 @@ def main():
           f" {'grad/sim':>12s}")
     for label, bike, speed, rider, gains, dist in cases:
         loop = ClosedLoop(bike, speed, rider)
-        t_sim = best(lambda loop=loop, g=gains, d=dist: loop.simulate(d, g))
+        t_sim = best_of(lambda loop=loop, g=gains, d=dist: loop.simulate(d, g))
         U = loop.inputs(dist)
         A, B, C, D = loop.matrices(gains)
-        t_dlsim = best(lambda m=(A, B, C, D), U=U: sig.dlsim((*m, 0.005), U), repeat=2)
+        t_dlsim = best_of(lambda m=(A, B, C, D), U=U: sig.dlsim((*m, 0.005), U), repeat=2)
         full = loop
         if loop.structure.form == "delay-free" and rider.predictor:
             twin = bike.with_changes(name="explicit copy")  # forces the general form
             full = ClosedLoop(bike, speed, rider.with_internal_model(twin))
             Af, Bf, Cf, Df = full.matrices(gains)
             Uf = full.inputs(dist)
-            t_full = best(lambda m=(Af, Bf, Cf, Df), U=Uf: sig.dlsim((*m, 0.005), U),
+            t_full = best_of(lambda m=(Af, Bf, Cf, Df), U=Uf: sig.dlsim((*m, 0.005), U),
                           repeat=2)
         else:
             t_full = t_dlsim
@@ -88,7 +80,7 @@ def main():
             d_out[:, 3] = 2.0 * e
             return np.sum(e * e), loop.gradient(d, g, d_out, out=out)
 
-        t_grad = best(cost_and_gradient, repeat=7)
+        t_grad = best_of(cost_and_gradient, repeat=7)
         print(f"{label:22s} {full.structure.n_state:6d} {t_sim * 1e3:8.2f} "
               f"{t_dlsim / t_sim:10.0f} {t_full / t_sim:14.0f} {t_grad / t_sim:12.1f}")
 

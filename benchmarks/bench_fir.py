@@ -19,22 +19,13 @@ import time
 
 import numpy as np
 import scipy.linalg
+from timing import best  # benchmarks/timing.py, beside this script
 
 from bikeopt.cli.main import main as bikeopt_main
 from bikeopt.data import default_dataset
 from bikeopt.nonparametric.fir import fir_lstsq, n_taps
 
 OUTPUTS = ("delta", "phi", "psi", "T_delta")
-
-
-def best(fn, repeat=5):
-    fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def dense(w, y, taps, dt):

@@ -16,6 +16,17 @@ LABELS = {"delta": r"steer $\delta$", "phi": r"roll $\phi$", "psi": r"heading $\
           "deltadot": r"steer rate $\dot\delta$"}
 
 
+
+def _label_cell(ax, i, j, speed, output, kind, n_rows):
+    """Zero line and labels of cell (row i = output, column j = speed) of an IRF grid."""
+    ax.axhline(0, color="k", lw=0.4)
+    if i == 0:
+        ax.set_title(f"{speed:g} m/s")
+    if j == 0:
+        ax.set_ylabel(f"{LABELS.get(output, output)}\n[{irf_unit(output, kind)}]")
+    if i == n_rows - 1:
+        ax.set_xlabel("lag [s]")
+
 def irf_unit(output: str, kind: str = "lateral") -> str:
     """Unit of an IRF from ``w`` to ``output``: output unit per (w unit x s)."""
     return f"{UNITS[output]}/({W_UNITS[kind]} s)"
@@ -53,13 +64,7 @@ def mean_irfs(mean, lags, speeds, outputs=("delta", "phi"), conditions=(ON, OFF)
                 ax.plot(lags, m, color=COLORS.get(c), lw=1.2,
                         label=f"{c} (n = {mean.count[c, v, o]})")
                 ax.fill_between(lags, m - s, m + s, color=COLORS.get(c), alpha=0.25, lw=0)
-            ax.axhline(0, color="k", lw=0.4)
-            if i == 0:
-                ax.set_title(f"{v:g} m/s")
-            if j == 0:
-                ax.set_ylabel(f"{LABELS.get(o, o)}\n[{irf_unit(o, kind)}]")
-            if i == len(outputs) - 1:
-                ax.set_xlabel("lag [s]")
+            _label_cell(ax, i, j, v, o, kind, len(outputs))
             ax.legend(fontsize=6, loc="upper right")
     fig.suptitle("Mean rider impulse responses, shaded: one standard deviation")
     fig.tight_layout()
@@ -140,13 +145,7 @@ def rider_irfs(group, lags, outputs=("phi", "delta"), kind: str = "lateral"):
                 fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax,
                              label="VAF vs mean [%]", fraction=0.05)
                 ax.legend(fontsize=6, loc="upper right")
-            ax.axhline(0, color="k", lw=0.4)
-            if i == 0:
-                ax.set_title(f"{v:g} m/s")
-            if j == 0:
-                ax.set_ylabel(f"{LABELS.get(o, o)}\n[{irf_unit(o, kind)}]")
-            if i == len(outputs) - 1:
-                ax.set_xlabel("lag [s]")
+            _label_cell(ax, i, j, v, o, kind, len(outputs))
     fig.suptitle(f"Rider IRFs, {group.subset} / {group.condition} "
                  f"(median rider {group.median.rider})")
     fig.tight_layout()
