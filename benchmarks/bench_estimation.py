@@ -9,7 +9,10 @@ SciPy-only / IPOPT >= 100).
 
 - Part A, the problem's full data: IPOPT multistart (``bikeopt.estimation.multistart``, the core
   of ``bikeopt.estimation.fit.fit``, exact gradient and Hessian) against the GA-gradient baseline
-  (``bikeopt.estimation.baseline.fit_baseline``); both use bikeopt's compiled cost.
+  (``bikeopt.estimation.baseline.fit_baseline``); both use bikeopt's compiled cost. The baseline
+  runs twice: with the thesis's fitness limit 0.03 (far above this data's costs, so the GA stops
+  after its first generation and the route is one finite-difference descent) and with limit 0
+  (the GA runs to its stall criterion, as it did on the thesis's data).
 - Part B, a short problem (the first ``--short`` seconds of every run, since the SciPy-only
   route evaluates its cost with ``scipy.signal.dlsim`` and is slow): IPOPT multistart against
   ``benchmarks/scipy_route.py`` (``differential_evolution`` then L-BFGS-B with finite
@@ -19,8 +22,12 @@ SciPy-only / IPOPT >= 100).
 BLAS threads are limited to one (set before NumPy loads): on this shared 2-core machine a
 multi-threaded dot product of 12,000 samples measured 11 ms instead of 2 us.
 
+Also reported: the wall time of one IPOPT start on the problem's data (issue 6: under 1 s for
+60 s at 200 Hz).
+
 Run: python benchmarks/bench_estimation.py [--problem problems/vdrop_lateral.py] [--speed 2.8]
      [--seeds 10] [--starts 16] [--short 10] [--budget 60] [--skip-scipy]
+     [--ga-fitness-limit 0.03 0]
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from scipy_route import scipy_route  # noqa: E402
 
-from bikeopt.estimation.baseline import fit_baseline  # noqa: E402
+from bikeopt.estimation.baseline import GASettings, fit_baseline  # noqa: E402
 from bikeopt.estimation.cost import FitRun, GrayBoxCost  # noqa: E402
 from bikeopt.estimation.multistart import multistart  # noqa: E402
 from bikeopt.estimation.problem import load_problem  # noqa: E402
@@ -79,7 +86,8 @@ def ipopt_route(cost, n_starts, seed):
     evals["value"] = len(timed.values)
     return {"cost": min(ok) if ok else float("nan"), "seconds": seconds,
             "history": timed.history(), "evaluations": evals,
-            "converged": len(ok), "starts": len(records)}
+            "converged": len(ok), "starts": len(records),
+            "start_seconds": [r.seconds for r in records if r.status == "converged"]}
 
 
 def time_to(history, target):
@@ -123,6 +131,10 @@ def main(argv=None):
     ap.add_argument("--short", type=float, default=10.0, help="seconds of data for part B")
     ap.add_argument("--budget", type=float, default=60.0, help="SciPy route budget per seed [s]")
     ap.add_argument("--skip-scipy", action="store_true")
+    ap.add_argument("--ga-fitness-limit", type=float, nargs="+",
+                    default=[GASettings().fitness_limit, 0.0],
+                    help="the GA's fitness limits to run (thesis 0.03, at which the GA stops "
+                         "after one generation on this data; 0 runs it to its stall criterion)")
     args = ap.parse_args(argv)
     problem = load_problem(args.problem, speed=args.speed)
     cost, info = problem.build()
@@ -130,26 +142,35 @@ def main(argv=None):
           f"free {', '.join(cost.free)}; {args.seeds} seeds, {args.starts} IPOPT starts")
     cost.value(np.zeros(len(cost.free)))  # load the compiled maps before timing
 
-    ipopt, ga = [], []
+    limits = args.ga_fitness_limit
+    ipopt, ga = [], {lim: [] for lim in limits}
     for seed in range(args.seeds):
         ipopt.append(ipopt_route(cost, args.starts, seed))
-        res = fit_baseline(cost, seed=seed)
-        ga.append({"cost": res.cost, "seconds": res.seconds["total"], "history": res.history,
-                   "evaluations": res.evaluations, "ga_stop": res.ga_stop})
-        print(f"  seed {seed}: IPOPT {ipopt[-1]['cost']:.12g} in {ipopt[-1]['seconds']:.2f} s "
-              f"({ipopt[-1]['converged']}/{ipopt[-1]['starts']} converged); GA-gradient "
-              f"{res.cost:.12g} in {res.seconds['total']:.2f} s ({res.evaluations['total']} "
-              f"evaluations, GA stopped by {res.ga_stop})", flush=True)
-    best = float(np.nanmin([r["cost"] for r in ipopt + ga]))
+        line = (f"  seed {seed}: IPOPT {ipopt[-1]['cost']:.12g} in {ipopt[-1]['seconds']:.2f} s "
+                f"({ipopt[-1]['converged']}/{ipopt[-1]['starts']} converged)")
+        for lim in limits:
+            res = fit_baseline(cost, seed=seed, settings=GASettings(fitness_limit=lim))
+            ga[lim].append({"cost": res.cost, "seconds": res.seconds["total"],
+                            "history": res.history, "evaluations": res.evaluations})
+            line += (f"; GA-gradient (limit {lim:g}) {res.cost:.12g} in "
+                     f"{res.seconds['total']:.2f} s ({res.evaluations['total']} evaluations, GA "
+                     f"stopped by {res.ga_stop})")
+        print(line, flush=True)
+    best = float(np.nanmin([r["cost"] for r in ipopt + [g for v in ga.values() for g in v]]))
     print(f"part A: best known cost {best:.12g} (target within {RTOL:g} relative)")
     t_ip, _ = summarize("IPOPT", ipopt, best)
-    t_ga, lb = summarize("GA-gradient", ga, best)
-    print(f"  GA-gradient / IPOPT time to target: {'>= ' if lb else ''}{t_ga / t_ip:.1f}x "
-          "(target >= 5x)")
-    print(f"  median evaluations: IPOPT {np.median([r['evaluations']['value'] for r in ipopt]):.0f}"
+    for lim in limits:
+        t_ga, lb = summarize(f"GA {lim:g}", ga[lim], best)
+        print(f"  GA-gradient (fitness limit {lim:g}) / IPOPT time to target: "
+              f"{'>= ' if lb else ''}{t_ga / t_ip:.1f}x (target >= 5x); median "
+              f"{np.median([r['evaluations']['total'] for r in ga[lim]]):.0f} evaluations")
+    per_start = np.concatenate([r["start_seconds"] for r in ipopt])
+    print(f"  one IPOPT start ({cost.n_samples} samples): median {np.median(per_start):.3f} s, "
+          f"max {per_start.max():.3f} s over {per_start.size} converged starts; 1 s / median = "
+          f"{1.0 / np.median(per_start):.1f}x (target: under 1 s)")
+    print(f"  median IPOPT evaluations: {np.median([r['evaluations']['value'] for r in ipopt]):.0f}"
           f" values + {np.median([r['evaluations']['gradient'] for r in ipopt]):.0f} gradients + "
-          f"{np.median([r['evaluations']['hessian'] for r in ipopt]):.0f} Hessians; GA-gradient "
-          f"{np.median([r['evaluations']['total'] for r in ga]):.0f} values")
+          f"{np.median([r['evaluations']['hessian'] for r in ipopt]):.0f} Hessians")
 
     if args.skip_scipy:
         return 0

@@ -178,7 +178,7 @@ class ClosedLoop:
         return Simulation(time=self.dt * np.arange(U.shape[0]), w=U[:, 0], signals=signals,
                           gains=self.rider.gain_dict(K))
 
-    def run(self, U: np.ndarray, K: np.ndarray, order: int = 0) -> np.ndarray:
+    def run(self, U: np.ndarray, K: np.ndarray, order: int = 0, buffer=None) -> np.ndarray:
         """Run the (augmented) step map from rest over inputs ``U`` (N, n_inputs).
 
         Parameters
@@ -195,9 +195,10 @@ class ClosedLoop:
         ndarray, shape (N, n_outputs * n_blocks)
             Blocks of ``n_outputs`` columns: outputs, ``d out / d K_i`` for every gain, then
             ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.sensitivity.pairs`).
+            Written into ``buffer`` when it has that shape.
         """
         run = runner(self.structure, order)
-        _, out = run(np.zeros(run.nz), U, K, self.P)
+        _, out = run(np.zeros(run.nz), U, K, self.P, buffer)
         return out
 
     def derivatives(self, w, gains, remnant=None, order: int = 1):
@@ -224,7 +225,8 @@ class ClosedLoop:
             hess[:, :, i, j] = hess[:, :, j, i] = flat[:, c]
         return out, jac, hess
 
-    def gradient(self, w, gains, output_gradient, remnant=None, out=None) -> np.ndarray:
+    def gradient(self, w, gains, output_gradient, remnant=None, out=None, adjoint=None
+                 ) -> np.ndarray:
         """Gradient with respect to every gain of a cost on the outputs, by the adjoint method.
 
         One backward pass of the transposed loop, whatever the number of gains (about the cost
@@ -240,6 +242,8 @@ class ClosedLoop:
         remnant : array_like, shape (N,), optional
         out : ndarray, shape (N, n_outputs), optional
             The nominal outputs at ``gains`` if already simulated (saves a run).
+        adjoint : ndarray, optional
+            :meth:`injection_gradient` of ``output_gradient`` if already computed.
 
         Returns
         -------
@@ -248,7 +252,7 @@ class ClosedLoop:
         K = self.rider.gain_vector(gains)
         if out is None:
             out = self.run(self.inputs(w, remnant), K)
-        mu = self.injection_gradient(output_gradient, K)
+        mu = self.injection_gradient(output_gradient, K) if adjoint is None else adjoint
         sites, cols = zip(*self._gain_sites(), strict=True)
         # Element-wise products, not BLAS dots: threaded BLAS stalls on strided columns.
         return -np.einsum("ki,ki->i", out[:, list(cols)], mu[:, list(sites)])
@@ -279,27 +283,56 @@ class ClosedLoop:
                      np.asarray(K, dtype=float), self.P)
         return mu[::-1]
 
-    def gain_sensitivities(self, out, K) -> np.ndarray:
+    def gain_sensitivities(self, out, K, columns=None) -> np.ndarray:
         """``d out / d K_i`` for every gain, by running the loop once per gain.
 
         Changing a gain by ``dK_i`` injects ``-dK_i m_i`` (``m_i`` the signal it multiplies in
         the nominal run ``out``) where the remnant (or ``q``) enters, so each sensitivity is the
         response of the same loop, from rest with ``w = 0``, to that injection.
 
+        Parameters
+        ----------
+        out : ndarray, shape (N, n_outputs)
+            Nominal outputs at ``K``.
+        K : ndarray, shape (n_gains,)
+        columns : sequence of int, optional
+            Output columns to keep (all by default).
+
         Returns
         -------
-        ndarray, shape (N, n_outputs, n_gains)
+        ndarray, shape (N, n_outputs or len(columns), n_gains)
+        """
+        return self._sensitivities(out, K, columns)[0].transpose(1, 2, 0)
+
+    def _sensitivities(self, out, K, *columns) -> list[np.ndarray]:
+        """:meth:`gain_sensitivities` stored gain-major, one contiguous array per column set.
+
+        Parameters
+        ----------
+        columns : sequence of int, or None for all
+            One or more sets of output columns.
+
+        Returns
+        -------
+        list of ndarray, shape (n_gains, N, len(set)) each
         """
         K = np.asarray(K, dtype=float)
         N = out.shape[0]
-        cols = []
-        for site, col in self._gain_sites():
-            U = np.zeros((N, self.structure.n_inputs))
+        keep = [slice(None) if c is None else list(c) for c in columns]
+        sites = self._gain_sites()
+        U = np.zeros((N, self.structure.n_inputs))
+        buffer = np.empty_like(out)
+        J = [np.empty((len(sites), N, out.shape[1] if c is None else len(c))) for c in columns]
+        for i, (site, col) in enumerate(sites):
             U[:, 1 + site] = -out[:, col]
-            cols.append(self.run(U, K))
-        return np.stack(cols, axis=2)
+            r = self.run(U, K, buffer=buffer)
+            for Jset, k in zip(J, keep, strict=True):
+                Jset[i] = r[:, k]
+            U[:, 1 + site] = 0.0
+        return J
 
-    def cost_hessian(self, out, K, output_gradient, output_curvature) -> np.ndarray:
+    def cost_hessian(self, out, K, output_gradient, output_curvature, adjoint=None
+                     ) -> np.ndarray:
         """Exact Hessian of a cost ``C(out)`` whose curvature is diagonal in the outputs.
 
         ``d2C/dK_i dK_j = sum_k J_i' diag(c_k) J_j + g_k' d2out/dK_i dK_j``; the second term
@@ -314,20 +347,27 @@ class ClosedLoop:
             ``dC/dout``.
         output_curvature : ndarray, shape (N, n_outputs)
             ``d2C/dout2`` (diagonal).
+        adjoint : ndarray, optional
+            :meth:`injection_gradient` of ``output_gradient`` if already computed (the
+            gradient at the same gains needs the same pass).
 
         Returns
         -------
-        hessian : ndarray, shape (n_gains, n_gains)
-        jacobian : ndarray, shape (N, n_outputs, n_gains)
+        ndarray, shape (n_gains, n_gains)
         """
-        J = self.gain_sensitivities(out, K)
-        H = np.einsum("koi,ko,koj->ij", J, output_curvature, J)
-        mu = self.injection_gradient(output_gradient, K)
         sites = self._gain_sites()
-        # cross[i, j] = sum_k mu_site(i),k * d m_i / d K_j
         sidx, cidx = (list(v) for v in zip(*sites, strict=True))
-        cross = np.einsum("ki,kij->ij", mu[:, sidx], J[:, cidx, :])
-        return H - cross - cross.T, J
+        curved = [int(c) for c in np.flatnonzero(np.any(output_curvature != 0.0, axis=0))]
+        # Only the outputs the cost curves in and the fed-back signals enter the Hessian:
+        # products over all outputs took most of its time (25 ms against 10 ms for 6 gains).
+        Jc, Jm = self._sensitivities(out, K, curved, cidx)  # (n_gains, N, len(set))
+        n = len(sites)
+        W = (Jc * output_curvature[None, :, curved]).reshape(n, -1)
+        H = np.einsum("ia,ja->ij", W, Jc.reshape(n, -1))
+        mu = self.injection_gradient(output_gradient, K) if adjoint is None else adjoint
+        # cross[i, j] = sum_k mu_site(i),k * d m_i / d K_j
+        cross = np.einsum("ki,jki->ij", mu[:, sidx], Jm)
+        return H - cross - cross.T
 
     def matrices(self, gains):
         """Dense closed-loop matrices of the step map at ``gains``.

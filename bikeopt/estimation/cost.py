@@ -110,6 +110,7 @@ class GrayBoxCost:
         self.evaluations = {"value": 0, "gradient": 0, "hessian": 0}
         self._last = None
         self._last_gradient = None
+        self._last_adjoint = None
 
     def full_gains(self, theta) -> np.ndarray:
         """All gains of the model with the free ones set to ``theta``."""
@@ -137,7 +138,9 @@ class GrayBoxCost:
 
     @staticmethod
     def _diverged(out) -> bool:
-        return not np.all(np.isfinite(out)) or np.abs(out[:, :7]).max() > DIVERGED
+        states = out[:, :7]
+        # max/min propagate NaN, so one comparison each also catches non-finite outputs.
+        return not (states.max() <= DIVERGED and states.min() >= -DIVERGED)
 
     def value(self, theta) -> float:
         """``V_N(theta)``; NaN when the loop diverges (IPOPT then shortens its step)."""
@@ -161,33 +164,50 @@ class GrayBoxCost:
         self._last_gradient = (key, grad)
         return grad.copy()
 
-    def _gradient(self, theta) -> np.ndarray:
+    def _adjoint(self, theta):
+        """Per run: ``(out, dV/dout, dV2/dout2, adjoint)`` at ``theta`` (None if diverged).
+
+        The gradient and the Hessian at the same gains share this one backward pass (IPOPT
+        asks for both at every iterate)."""
+        key = tuple(np.asarray(theta, dtype=float))
+        if self._last_adjoint is not None and self._last_adjoint[0] == key:
+            return self._last_adjoint[1]
         K = self.full_gains(theta)
-        grad = np.zeros(len(K))
+        parts = []
         for i, out in enumerate(self._simulate(theta)):
             if self._diverged(out):
-                return np.full(len(self.free), np.nan)
-            d_out = np.zeros_like(out)
+                parts = None
+                break
+            d_out, curv = np.zeros_like(out), np.zeros_like(out)
             for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                d_out[:, col] += 2.0 * t.weight * e / t.scale / self.n_samples
-            grad += self.loop.gradient(self.runs[i].w, K, d_out, out=out)
+                c = 2.0 * t.weight / t.scale**2 / self.n_samples
+                d_out[:, col] += c * t.scale * e
+                curv[:, col] += c
+            parts.append((out, d_out, curv, self.loop.injection_gradient(d_out, K)))
+        self._last_adjoint = (key, parts)
+        return parts
+
+    def _gradient(self, theta) -> np.ndarray:
+        K = self.full_gains(theta)
+        parts = self._adjoint(theta)
+        if parts is None:
+            return np.full(len(self.free), np.nan)
+        grad = np.zeros(len(K))
+        for run, (out, d_out, _, mu) in zip(self.runs, parts, strict=True):
+            grad += self.loop.gradient(run.w, K, d_out, out=out, adjoint=mu)
         return grad[self._idx]
 
     def hessian(self, theta) -> np.ndarray:
         """Exact ``d2V_N/dtheta2``: one run per gain plus one adjoint pass per data run."""
         self.evaluations["hessian"] += 1
         K = self.full_gains(theta)
-        n = len(self.free)
+        parts = self._adjoint(theta)
+        if parts is None:
+            n = len(self.free)
+            return np.full((n, n), np.nan)
         H = np.zeros((len(K), len(K)))
-        for i, out in enumerate(self._simulate(theta)):
-            if self._diverged(out):
-                return np.full((n, n), np.nan)
-            d_out, curv = np.zeros_like(out), np.zeros_like(out)
-            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                c = 2.0 * t.weight / t.scale**2 / self.n_samples
-                d_out[:, col] += c * e * t.scale
-                curv[:, col] += c
-            H += self.loop.cost_hessian(out, K, d_out, curv)[0]
+        for out, d_out, curv, mu in parts:
+            H += self.loop.cost_hessian(out, K, d_out, curv, adjoint=mu)
         return H[np.ix_(self._idx, self._idx)]
 
     def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:

@@ -63,6 +63,23 @@ def start_box(cost: GrayBoxCost) -> tuple[np.ndarray, np.ndarray]:
     return np.array(lo), np.array(hi)
 
 
+LARGE_LOOP = 64
+"""Loops with more states than this (delay lines) are screened by simulation first."""
+
+
+def _stable(cost: GrayBoxCost, x) -> bool:
+    """Whether the closed loop at free gains ``x`` is stable.
+
+    Large loops (434 states for haptics-off VDROP) need an iterative eigenvalue solve of about
+    70 ms, against about 2 ms for simulating the fit's data; nearly every unstable candidate
+    already diverges in that simulation (57 of 58 at 2.8 m/s), so it is rejected without the
+    eigenvalues. A finite cost does not prove stability: the spectral radius still decides.
+    """
+    if cost.loop.structure.n_state > LARGE_LOOP and not np.isfinite(cost.value(x)):
+        return False
+    return cost.loop.is_stable(cost.full_gains(x))
+
+
 def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 200):
     """Stable space-filling starts for the free gains.
 
@@ -79,7 +96,7 @@ def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 2
         for x in qmc.scale(sampler.random(n_starts), lo, hi):
             if len(starts) == n_starts:
                 break
-            if cost.loop.is_stable(cost.full_gains(x)):
+            if _stable(cost, x):
                 starts.append(x)
             else:
                 rejected += 1
@@ -94,7 +111,8 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
     objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
     t0 = time.perf_counter()
     try:
-        x, stats = solve(objective, x0, lower, upper, ipopt_options)
+        x, stats = solve(objective, x0, lower, upper,
+                         {**scaled_options(cost.value(x0)), **(ipopt_options or {})})
     except Exception as exc:  # a start that crashes is a failed start, not a failed fit
         return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x0)), float("nan"),
                            "failed", f"{type(exc).__name__}: {exc}", -1,
@@ -108,6 +126,21 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
         status, reason = "converged", stats["return_status"]
     return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x)), float(value), status,
                        reason, stats["iter_count"], time.perf_counter() - t0)
+
+
+def scaled_options(initial_cost: float) -> dict:
+    """IPOPT options for a start whose cost is ``initial_cost``.
+
+    ``V_N`` is small (about 1e-3 at a random start, 4e-5 at the optimum at 2.8 m/s), so IPOPT's
+    default barrier parameter (0.1) outweighs the cost and its first iterations only centre the
+    gains in their bounds. The cost is therefore scaled to about 10 at the start and the barrier
+    starts at 1e-8: on 8 starts at 2.8 m/s this took 11-23 iterations instead of 15-63
+    (``docs/decisions.md``).
+    """
+    opts = {"ipopt.mu_init": 1e-8}
+    if np.isfinite(initial_cost) and initial_cost > 0:
+        opts["ipopt.obj_scaling_factor"] = 10.0 / initial_cost
+    return opts
 
 
 def bounds(cost: GrayBoxCost):
