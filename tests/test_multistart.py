@@ -56,8 +56,8 @@ def test_screening_by_simulation_keeps_the_eigenvalue_decision(monkeypatch):
     assert all(cost.loop.spectral_radius(cost.full_gains(x)) < 1 for x in screened)
 
 
-def test_scaled_barrier_reaches_the_optimum_of_ipopts_defaults():
-    # The scaled options (cost ~10 at the start, mu_init 1e-8) must not change where IPOPT ends:
+def test_smaller_barrier_reaches_the_optimum_of_ipopts_defaults():
+    # The barrier option (mu_init 1e-3) must not change where IPOPT ends:
     # same start, IPOPT's own defaults (mu_init 0.1, no objective scaling) as the reference,
     # and both at the generating gains (noise-free data, effort weight 0).
     cost = own_output_cost("haptics-on")
@@ -65,7 +65,7 @@ def test_scaled_barrier_reaches_the_optimum_of_ipopts_defaults():
     lower, upper = multistart.bounds(cost)
     objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
     x_ref, stats_ref = solve(objective, x0, lower, upper)
-    x, stats = solve(objective, x0, lower, upper, multistart.scaled_options(cost.value(x0)))
+    x, stats = solve(objective, x0, lower, upper, multistart.barrier_options())
     assert stats["success"] and stats_ref["success"]
     np.testing.assert_allclose(x, VDROP_2_8, rtol=1e-6)
     np.testing.assert_allclose(x_ref, VDROP_2_8, rtol=1e-4)

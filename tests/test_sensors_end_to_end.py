@@ -17,7 +17,9 @@ could pick different riders and the comparison would not be of like with like.
 
 What the comparison can resolve: refitting the original dataset with a second, independent
 draw of the generator's sensor noise moves the gains by 0.6 % (median) and at most 3.3 %
-(24 rider-speed cases, seeds 3-5; docs/sensors.md, "Accuracy checks").
+(24 rider-speed cases, seeds 3-5; docs/sensors.md, "Accuracy checks"). The default conversion
+(kinematic roll pseudo measurement, Kalman smoothers for roll and heading) is at that level:
+median 0.5 %, at most 3.4 % over the same 24 cases.
 """
 
 from dataclasses import replace
@@ -106,10 +108,6 @@ def _compare(chain, dataset):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "issue 8 criterion not met yet: the converted heading psi carries a slow, pull-correlated "
-    "error (0.16-0.33 deg RMS) from the Kalman roll used in the magnetometer's tilt compensation; "
-    "measured in docs/sensors.md, 'Accuracy checks'"))
 def test_converted_raw_logs_give_the_gains_of_the_ground_truth_states(chain):
     failures, table = _compare(chain, chain["converted"])
     assert not failures, "\n".join(failures + ["", *table])
@@ -118,8 +116,8 @@ def test_converted_raw_logs_give_the_gains_of_the_ground_truth_states(chain):
 @pytest.mark.slow
 def test_converted_states_other_than_heading_give_the_gains_of_the_ground_truth_states(chain):
     # The same chain with only psi taken from the ground-truth-state dataset: roll, steer,
-    # rider torque, force and their FIRs from the raw logs meet the 5 % criterion, so the
-    # heading alone accounts for the failure above.
+    # rider torque, force and their FIRs from the raw logs meet the 5 % criterion on their
+    # own, whatever the heading estimate (the most sensitive channel, docs/sensors.md).
     converted = load_dataset(chain["converted"])
     original = {run.run_id: run for run in chain["original"].runs}
     runs = [replace(run, signals={**run.signals, "psi": original[run.run_id]["psi"]})

@@ -66,20 +66,43 @@ def test_relative_heading_subtracts_the_start():
     np.testing.assert_allclose(magnetometer.relative_heading(h)[:100], 0.0, atol=1e-15)
 
 
-def test_heading_from_synthetic_ride_within_half_a_degree():
-    # Complementary fusion of eq. B.4 and B.20 against the true heading of a perturbed ride.
+@pytest.fixture(scope="module")
+def heading_ride():
+    """A 40 s perturbed ride (2 s quiet lead-in) with magnetometer, its calibration and truth."""
     model = synthetic.SensorModel()
     rng = np.random.default_rng(31)
     mis = calibration.from_static_logs(*synthetic.static_logs(model, rng=rng))
     hard_iron = magnetometer.fit_hard_iron(_calibration_readings(31, model))
-    cal = pipeline.SensorCalibration(mis, hard_iron)
+    cal = pipeline.SensorCalibration(mis, hard_iron, imu_position=model.imu_position)
     truth = demo_truth(42, 40.0, 4.5).shifted(2.0)
     log = rawlog.RawLog("synthetic", "ride", 1000.0, synthetic.ride_log(truth, model, rng=rng))
-    psi = pipeline.estimate_states(log, cal, pipeline.Settings(heading="complementary"),
+    return truth, log, cal
+
+
+def _heading_errors(heading_ride, **settings):
+    """RMS error and mean offset of the converted heading against the truth [deg]."""
+    truth, log, cal = heading_ride
+    psi = pipeline.estimate_states(log, cal, pipeline.Settings(**settings),
                                    quiet=2.0).signals["psi"]
-    rms = math.degrees(math.sqrt(np.mean((psi - truth.psi) ** 2)))
+    err = psi - truth.psi
+    return math.degrees(math.sqrt(np.mean(err**2))), math.degrees(abs(err.mean()))
+
+
+def test_heading_from_synthetic_ride_within_half_a_degree(heading_ride):
+    # Complementary fusion of eq. B.4 and B.20 against the true heading of a perturbed ride.
+    rms, _ = _heading_errors(heading_ride, heading="complementary")
     assert rms < 0.5
     # Without the magnetometer the offline estimate has no absolute reference and is worse.
-    lin = pipeline.estimate_states(log, cal, pipeline.Settings(heading="linear"),
-                                   quiet=2.0).signals["psi"]
-    assert math.degrees(math.sqrt(np.mean((lin - truth.psi) ** 2))) > rms
+    assert _heading_errors(heading_ride, heading="linear")[0] > rms
+
+
+def test_heading_smoother_within_a_few_hundredths_of_a_degree(heading_ride):
+    # The default: the angle-bias Kalman smoother of psi' (B.4) and B.20, relative to its own
+    # estimate over the quiet window. The magnetometer heading's noise is 0.3 uT / 19.2 uT =
+    # 0.9 deg per sample, the gyroscope's random walk 0.009 deg after 1 s; the constant offset
+    # (what a fit cannot tell from a response to one-sided pulls) is set by both, a few
+    # hundredths of a degree. The forward pass alone lags the magnetometer at the start.
+    rms, offset = _heading_errors(heading_ride)
+    assert rms < 0.05 and offset < 0.04
+    forward_rms, _ = _heading_errors(heading_ride, heading="kalman")
+    assert rms < forward_rms < 0.2

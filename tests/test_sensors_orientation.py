@@ -188,7 +188,7 @@ def synthetic_rides():
     model = synthetic.SensorModel(magnetometer=False)
     rng = np.random.default_rng(2024)
     mis = calibration.from_static_logs(*synthetic.static_logs(model, rng=rng))
-    cal = pipeline.SensorCalibration(mis)
+    cal = pipeline.SensorCalibration(mis, imu_position=model.imu_position)
     out = []
     for seed, speed, condition in RIDES:
         truth = demo_truth(seed, 40.0, speed, condition).shifted(2.0)
@@ -202,9 +202,11 @@ def _rms_deg(a, b):
     return math.degrees(math.sqrt(np.mean((np.asarray(a) - b) ** 2)))
 
 
+@pytest.mark.parametrize("pseudo", ["kinematic", "sanjurjo"])
 @pytest.mark.parametrize("roll", ["kalman", "complementary"])
-def test_online_roll_within_0_3_deg_rms_of_truth(synthetic_rides, roll):
-    settings = pipeline.Settings(roll=roll, heading="linear")
+def test_online_roll_within_0_3_deg_rms_of_truth(synthetic_rides, roll, pseudo):
+    # Issue 8's criterion, with either pseudo measurement and its default tuning.
+    settings = pipeline.Settings(roll=roll, heading="linear", roll_pseudo=pseudo)
     errors = [_rms_deg(pipeline.estimate_states(log, cal, settings, quiet=2.0).signals["phi"],
                        truth.phi) for truth, log, cal, _ in synthetic_rides]
     assert max(errors) < 0.3, errors
@@ -214,17 +216,19 @@ def test_thesis_tuning_is_worse_on_perturbed_rides(synthetic_rides):
     # With the thesis's online constants (alpha = 0.0022; B.11-B.12) the steady-turn pseudo
     # measurement's error during perturbations leaks into the roll (docs/sensors.md).
     truth, log, cal, _ = synthetic_rides[2]
-    thesis = pipeline.Settings(roll="complementary", heading="linear", roll_alpha=0.0022)
+    thesis = pipeline.Settings(roll="complementary", heading="linear", roll_alpha=0.0022,
+                               roll_pseudo="sanjurjo")
     err = _rms_deg(pipeline.estimate_states(log, cal, thesis, quiet=2.0).signals["phi"],
                    truth.phi)
     assert err > 0.5
 
 
-def test_kalman_bias_within_10_percent_of_injected(synthetic_rides):
+@pytest.mark.parametrize("pseudo", ["kinematic", "sanjurjo"])
+def test_kalman_bias_within_10_percent_of_injected(synthetic_rides, pseudo):
     # No quiet window: the filter starts at zero bias with a prior of 0.05 rad/s (the
     # MPU-9250's zero-rate spec is +-5 deg/s) and must find the injected bias itself.
     for _, log, cal, model in synthetic_rides:
-        settings = pipeline.Settings(roll="kalman", heading="linear")
+        settings = pipeline.Settings(roll="kalman", heading="linear", roll_pseudo=pseudo)
         states = pipeline.estimate_states(log, cal, settings, quiet=0.0)
         injected = (cal.misalignment.matrix @ np.asarray(model.gyro_bias))[0]
         assert states.roll_bias[-1] == pytest.approx(injected, rel=0.10)

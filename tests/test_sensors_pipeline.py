@@ -43,8 +43,12 @@ def test_converted_states_match_the_truth(converted):
     for run, ride in zip(dataset.runs, rides, strict=True):
         truth = ride.truth
         assert run.n_samples == truth.time.size  # the lead-in is trimmed again
-        assert math.degrees(_rms(run["phi"], truth.phi)) < 0.3
+        assert math.degrees(_rms(run["phi"], truth.phi)) < 0.3  # issue 8's criterion
         assert math.degrees(_rms(run["psi"], truth.psi)) < 0.5
+        # What the default estimators reach (docs/sensors.md, "Filter tuning"): a few
+        # hundredths of a degree, the level the magnetometer's tilt compensation needs.
+        assert math.degrees(_rms(run["phi"], truth.phi)) < 0.04
+        assert math.degrees(_rms(run["psi"], truth.psi)) < 0.06
         assert _rms(run["delta"], truth.delta) < 2e-4  # 13-bit encoder: step 7.7e-4 rad
         assert _rms(run["deltadot"], truth.deltadot) < 0.03 * np.std(truth.deltadot)
         assert _rms(run["phidot"], truth.phidot) < 0.006  # the gyro's 0.005 rad/s noise
@@ -64,6 +68,7 @@ def test_calibration_recovers_the_synthetic_sensors(raw_folder):
     np.testing.assert_allclose((cal.misalignment.phi, cal.misalignment.theta,
                                 cal.misalignment.psi), model.misalignment, atol=7e-4)
     np.testing.assert_allclose(cal.hard_iron.offset, model.hard_iron, rtol=0.01)
+    assert cal.imu_position == model.imu_position  # written to raw.json, read back
     assert cal.handlebar_source == "oscillation tests"
     assert cal.handlebar.inertia == pytest.approx(0.0960, rel=0.01)
     assert cal.handlebar.damping == pytest.approx(0.2663, rel=0.01)
@@ -121,6 +126,23 @@ def test_complementary_heading_needs_a_magnetometer(tmp_path):
                          pipeline.Settings(heading="complementary"))
 
 
+def test_convert_without_imu_position_says_which_field(manifest_obj, raw_folder, tmp_path):
+    # A raw folder from before the kinematic pseudo measurement: the default conversion names
+    # the missing raw.json field; the thesis's pseudo measurement converts it as before.
+    import shutil
+
+    folder, obj = manifest_obj
+    del obj["calibration"]["imu_position"]
+    obj["runs"] = obj["runs"][:1]
+    shutil.copytree(folder, tmp_path / "old")
+    (tmp_path / "old" / "raw.json").write_text(json.dumps(obj))
+    with pytest.raises(BikeoptInputError, match="calibration.imu_position"):
+        pipeline.convert(tmp_path / "old", tmp_path / "ds")
+    pipeline.convert(tmp_path / "old", tmp_path / "ds2", pipeline.Settings(roll_pseudo="sanjurjo"))
+    run, truth = load_dataset(tmp_path / "ds2").runs[0], raw_folder[1][0].truth
+    assert math.degrees(_rms(run["phi"], truth.phi)) < 0.3
+
+
 def test_settings_validation():
     with pytest.raises(BikeoptInputError, match="roll"):
         pipeline.Settings(roll="median")
@@ -170,6 +192,9 @@ def test_raw_manifest_invalid_json(manifest_obj, tmp_path):
     (lambda o: o["calibration"]["oscillation"].update(files=[]), "non-empty"),
     (lambda o: o["calibration"]["oscillation"].update(moment_arm=0), "moment_arm"),
     (lambda o: o["calibration"].update(handlebar={"inertia": 0.1}), "damping"),
+    (lambda o: o["calibration"].update(imu_position=[0.35, -0.95]), "imu_position"),
+    (lambda o: o["calibration"].update(imu_position=[0.35, "0", -0.95]), "imu_position"),
+    (lambda o: o["calibration"].update(imu_position=[0.35, 0.0, 0.95]), "z < 0"),
     (lambda o: o.update(runs=[]), "non-empty list"),
     (lambda o: o["runs"][0].update(colour="red"), "colour"),
     (lambda o: o["runs"][0].update(run_id="a b"), "run_id"),

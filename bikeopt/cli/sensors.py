@@ -56,13 +56,18 @@ def register(sub) -> None:
 
 
 def _estimator_options(p) -> None:
-    from bikeopt.sensors.pipeline import HEADING_METHODS, ROLL_METHODS
+    from bikeopt.sensors.pipeline import HEADING_METHODS, ROLL_METHODS, ROLL_PSEUDO, Settings
 
-    p.add_argument("--roll", choices=ROLL_METHODS, default="kalman",
-                   help="roll estimator (default kalman)")
-    p.add_argument("--heading", choices=HEADING_METHODS, default="auto",
-                   help="heading estimator (default auto: complementary with a magnetometer, "
-                   "else linear)")
+    p.add_argument("--roll", choices=ROLL_METHODS, default=Settings.roll,
+                   help=f"roll estimator (default {Settings.roll}: the Kalman filter with its "
+                   "backward pass)")
+    p.add_argument("--roll-pseudo", choices=ROLL_PSEUDO, default=Settings.roll_pseudo,
+                   help=f"pseudo measurement of the roll filters (default "
+                   f"{Settings.roll_pseudo}: gravity from the accelerometer, needs "
+                   "calibration.imu_position in raw.json; sanjurjo: eq. B.5-B.8)")
+    p.add_argument("--heading", choices=HEADING_METHODS, default=Settings.heading,
+                   help="heading estimator (default auto: the Kalman smoother with the "
+                   "magnetometer, else linear)")
     p.add_argument("--steer", choices=["fork", "handlebar"], default="fork",
                    help="encoder for delta (default fork)")
     p.add_argument("--quiet", type=float, default=0.0, metavar="SECONDS",
@@ -75,8 +80,8 @@ def _settings(args):
 
     if not args.quiet >= 0:
         raise BikeoptInputError("--quiet", args.quiet, "a number of seconds >= 0")
-    return Settings(roll=args.roll, heading=args.heading, steer=args.steer,
-                    default_quiet=args.quiet)
+    return Settings(roll=args.roll, roll_pseudo=args.roll_pseudo, heading=args.heading,
+                    steer=args.steer, default_quiet=args.quiet)
 
 
 def run_convert(args) -> int:

@@ -112,11 +112,14 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
     t0 = time.perf_counter()
     try:
         x, stats = solve(objective, x0, lower, upper,
-                         {**scaled_options(cost.value(x0)), **(ipopt_options or {})})
+                         {**barrier_options(), **(ipopt_options or {})})
     except Exception as exc:  # a start that crashes is a failed start, not a failed fit
         return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x0)), float("nan"),
                            "failed", f"{type(exc).__name__}: {exc}", -1,
                            time.perf_counter() - t0)
+    # IPOPT relaxes every bound by 1e-8 (relative); a gain such as K_delta >= 0 may end at
+    # -1e-9, which the tables would print as -0.00.
+    x = np.clip(x, lower, upper)
     value = cost.value(x)
     if not stats["success"]:
         status, reason = "failed", stats["return_status"]
@@ -128,19 +131,17 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
                        reason, stats["iter_count"], time.perf_counter() - t0)
 
 
-def scaled_options(initial_cost: float) -> dict:
-    """IPOPT options for a start whose cost is ``initial_cost``.
+def barrier_options() -> dict:
+    """IPOPT options of every start (options passed by the caller win).
 
     ``V_N`` is small (about 1e-3 at a random start, 4e-5 at the optimum at 2.8 m/s), so IPOPT's
     default barrier parameter (0.1) outweighs the cost and its first iterations only centre the
-    gains in their bounds. The cost is therefore scaled to about 10 at the start and the barrier
-    starts at 1e-8: on 8 starts at 2.8 m/s this took 11-23 iterations instead of 15-63
-    (``docs/decisions.md``).
+    gains in their bounds (15-63 iterations on 8 starts at 2.8 m/s). Starting the barrier at
+    1e-3 keeps some centring, which on 4 of the 96 reproduction fits led to a lower optimum
+    than scaling the cost to about 10 with the barrier at 1e-8 (which took 11-16 iterations
+    but ended in a worse local optimum there); see ``docs/decisions.md``.
     """
-    opts = {"ipopt.mu_init": 1e-8}
-    if np.isfinite(initial_cost) and initial_cost > 0:
-        opts["ipopt.obj_scaling_factor"] = 10.0 / initial_cost
-    return opts
+    return {"ipopt.mu_init": 1e-3}
 
 
 def bounds(cost: GrayBoxCost):

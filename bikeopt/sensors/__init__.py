@@ -4,9 +4,12 @@ Modules, one concept each:
 
 - :mod:`~bikeopt.sensors.rawlog`: the raw 1 kHz CSV log, its loader and validation;
 - :mod:`~bikeopt.sensors.rawdir`: a folder of raw recordings described by ``raw.json``;
-- :mod:`~bikeopt.sensors.kinematics`: rotations (A.1), body rates (B.2), IMU specific force;
+- :mod:`~bikeopt.sensors.kinematics`: rotations (A.1), body rates (B.2), IMU specific force
+  and its inverse, the kinematic roll;
 - :mod:`~bikeopt.sensors.calibration`: IMU misalignment from two static configurations (A.2-A.6);
-- :mod:`~bikeopt.sensors.orientation`: roll and heading, offline and online (B.1-B.12);
+- :mod:`~bikeopt.sensors.orientation`: roll and heading, offline and online (B.1-B.12), and the
+  kinematic roll pseudo measurement;
+- :mod:`~bikeopt.sensors.kalman`: the angle and rate-bias Kalman filter and its RTS smoother;
 - :mod:`~bikeopt.sensors.magnetometer`: hard-iron fit and tilt-compensated heading (B.13-B.20);
 - :mod:`~bikeopt.sensors.steerbywire`: the double PD controller (eq. 2.1-2.2), the handlebar;
 - :mod:`~bikeopt.sensors.torque`: spline derivatives, rider torque, handlebar fit (C.1-C.4);

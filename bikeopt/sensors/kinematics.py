@@ -113,3 +113,46 @@ def specific_force(speed, speed_rate, phi, phidot, phiddot, psidot, psiddot, pos
     base = np.stack([vd, v * psid * cf - g * sf, -v * psid * sf - g * cf], axis=-1)
     return (base + np.cross(omega_dot, r)
             + np.cross(omega, np.cross(omega, np.broadcast_to(r, omega.shape))))
+
+
+def kinematic_roll(gyro, gyro_rate, accel, speed, position) -> np.ndarray:
+    """Roll from the specific force with the IMU's measured acceleration removed (zero pitch).
+
+    The inverse of :func:`specific_force` written with measured quantities only. The rear
+    contact point moves at ``v`` along the bicycle's ``x`` axis (no side slip, no pitch), so its
+    acceleration in body components is ``v' e_x + omega x (v e_x) = [v', v omega_z,
+    -v omega_y]``; the IMU adds ``omega' x r + omega x (omega x r)``. With ``a`` that sum and
+    ``f`` the accelerometer reading, gravity in body components is ``a - f = g [0, sin(phi),
+    cos(phi)]``, so ``phi = atan2(a_y - f_y, a_z - f_z)``. Unlike the steady-turn roll of
+    eq. B.5 this assumes no force balance: lateral pulls, transients and rider motion do not
+    bias it. ``v'`` only enters the ``x`` component and is not needed.
+
+    Parameters
+    ----------
+    gyro : array_like, shape (N, 3)
+        Body angular velocity ``omega``, bicycle frame [rad/s].
+    gyro_rate : array_like, shape (N, 3)
+        Its time derivative ``omega'`` [rad/s^2].
+    accel : array_like, shape (N, 3)
+        Specific force ``f``, bicycle frame [m/s^2] (upright at rest ``[0, 0, -g]``).
+    speed : array_like, shape (N,) or scalar
+        Forward speed of the rear contact point ``v`` [m/s].
+    position : array_like, shape (3,)
+        IMU position relative to the rear contact point, bicycle frame (z down) [m].
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Roll [rad], right side down positive (the magnitude of ``g`` is not needed).
+    """
+    w = np.asarray(gyro, dtype=float)
+    wd = np.asarray(gyro_rate, dtype=float)
+    f = np.asarray(accel, dtype=float)
+    r = np.broadcast_to(np.asarray(position, dtype=float), w.shape)
+    v = np.broadcast_to(np.asarray(speed, dtype=float), w.shape[:1])
+    contact = np.zeros_like(w)
+    contact[:, 1] = v * w[:, 2]
+    contact[:, 2] = -v * w[:, 1]
+    a = contact + np.cross(wd, r) + np.cross(w, np.cross(w, r))
+    gravity = a - f
+    return np.arctan2(gravity[:, 1], gravity[:, 2])

@@ -8,8 +8,15 @@ zero-phase high-pass filter (0.05 Hz) or by subtracting a fitted line.
 
 Online (B.2): fuse the integrated roll rate with the pseudo-absolute roll of Sanjurjo et al.,
 ``phi_m = W phi_d + (1 - W) phi_omega`` (eq. B.5-B.8), by the complementary filter of eq. B.9
-or by the two-state Kalman filter of eq. B.10-B.12 with a gyroscope-bias state. Heading is fused
-the same way with the magnetometer (:mod:`bikeopt.sensors.magnetometer`).
+or by the two-state Kalman filter of eq. B.10-B.12 with a gyroscope-bias state, optionally
+smoothed offline (:mod:`bikeopt.sensors.kalman`). Heading is fused the same ways with the
+magnetometer (:mod:`bikeopt.sensors.magnetometer`).
+
+Besides the thesis's pseudo measurement, :class:`PseudoRoll` offers a kinematic one
+(:func:`bikeopt.sensors.kinematics.kinematic_roll`): gravity from the accelerometer after
+removing the IMU's acceleration, which the gyroscope, the speed and the IMU position give
+because the rear wheel does not slip sideways. It assumes no force balance, so it is not
+biased by lateral pulls (docs/sensors.md, "Pseudo measurements").
 """
 
 from __future__ import annotations
@@ -23,8 +30,14 @@ from scipy.signal import butter, sosfiltfilt
 
 from bikeopt.bicycle import GRAVITY
 from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.sensors.kalman import AngleBias, angle_bias_kalman
+from bikeopt.sensors.kinematics import kinematic_roll
+from bikeopt.sensors.torque import spline_derivatives
 
 DETRENDS = ("highpass", "linear")
+PSEUDO_SOURCES = ("sanjurjo", "kinematic", "accelerometer")
+RATE_KNOT_SPACING = 0.02
+"""Knot spacing [s] of the least-squares spline that differentiates the gyroscope."""
 
 
 def euler_rates(gyro, phi, theta=0.0):
@@ -128,15 +141,41 @@ def accelerometer_roll(accel) -> np.ndarray:
     return np.arctan2(-a[:, 1], -a[:, 2])
 
 
+def angular_acceleration(time, gyro, knot_spacing: float = RATE_KNOT_SPACING) -> np.ndarray:
+    """``omega'`` from a least-squares cubic spline through each gyroscope axis.
+
+    The spline is the steer's (:func:`bikeopt.sensors.torque.spline_derivatives`); with knots
+    every 20 ms it passes the rear frame's motion (below about 10 Hz) and keeps most of the
+    differentiated gyroscope noise out.
+
+    Parameters
+    ----------
+    time : array_like, shape (N,)
+        [s].
+    gyro : array_like, shape (N, 3)
+        [rad/s].
+    knot_spacing : float
+        [s].
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        [rad/s^2].
+    """
+    w = _vectors(gyro, "gyro")
+    return np.stack([spline_derivatives(time, w[:, i], knot_spacing, "gyroscope rate").rate
+                     for i in range(3)], axis=-1)
+
+
 @dataclass(frozen=True)
 class PseudoRoll:
-    """The pseudo-absolute roll sources of eq. B.5-B.6, or the accelerometer's (A.3).
+    """A pseudo-absolute roll: eq. B.5-B.6, the kinematic roll, or the accelerometer's (A.3).
 
     Attributes
     ----------
     primary, secondary : ndarray, shape (N,)
         ``phi_d`` and ``phi_omega`` [rad]; weighted by ``W`` and ``1 - W`` (eq. B.7).
-        For ``source="accelerometer"`` both are the accelerometer roll.
+        For ``source="kinematic"`` or ``"accelerometer"`` both are that source's roll.
     phi_bar2 : float
         ``phi_bar^2`` of eq. B.8 [rad^2].
     """
@@ -147,22 +186,55 @@ class PseudoRoll:
 
     @classmethod
     def build(cls, gyro, speed=None, accel=None, source: str = "sanjurjo",
-              phi_bar2: float = 0.05) -> PseudoRoll:
-        """Pseudo measurements from bicycle-frame gyro and speed (``"sanjurjo"``, B.5-B.8) or
-        from the accelerometer (``"accelerometer"``, the naive A.3 of Fig. B.1a)."""
+              phi_bar2: float = 0.05, gyro_rate=None, position=None) -> PseudoRoll:
+        """Pseudo measurements from bicycle-frame signals.
+
+        Parameters
+        ----------
+        gyro : array_like, shape (N, 3)
+            Angular velocity [rad/s], bias removed if known.
+        speed : array_like, shape (N,) or float
+            Forward speed [m/s] (``"sanjurjo"``, ``"kinematic"``).
+        accel : array_like, shape (N, 3)
+            Specific force [m/s^2] (``"kinematic"``, ``"accelerometer"``).
+        source : {"sanjurjo", "kinematic", "accelerometer"}
+            Eq. B.5-B.8 of Sanjurjo et al.; the kinematic roll
+            (:func:`~bikeopt.sensors.kinematics.kinematic_roll`); or the naive accelerometer
+            roll of eq. A.3 (Fig. B.1a).
+        phi_bar2 : float
+            ``phi_bar^2`` of eq. B.8 [rad^2].
+        gyro_rate : array_like, shape (N, 3)
+            ``omega'`` [rad/s^2] (``"kinematic"``; :func:`angular_acceleration`).
+        position : array_like, shape (3,)
+            IMU position from the rear contact point, bicycle frame, z down [m]
+            (``"kinematic"``).
+        """
         phi_bar2 = require_positive("phi_bar2", phi_bar2, "pseudo roll")
         if source == "sanjurjo":
             w = _vectors(gyro, "gyro")
-            if speed is None:
-                raise BikeoptInputError("speed", None, "the forward speed [m/s]", "pseudo roll")
-            speed = np.broadcast_to(np.asarray(speed, dtype=float), w[:, 0].shape)
+            speed = _speed(speed, w.shape[0])
             return cls(speed_roll(w[:, 2], speed), rate_roll(w[:, 1], w[:, 2]), phi_bar2)
+        if source == "kinematic":
+            w = _vectors(gyro, "gyro")
+            speed = _speed(speed, w.shape[0])
+            for name, value in (("accel", accel), ("gyro_rate", gyro_rate)):
+                if value is None or np.shape(value) != w.shape:
+                    raise BikeoptInputError(name, None if value is None else np.shape(value),
+                                            f"an array of shape {w.shape} like the gyro",
+                                            "kinematic pseudo roll")
+            r = np.asarray(position if position is not None else np.nan, dtype=float)
+            if r.shape != (3,) or not np.all(np.isfinite(r)):
+                raise BikeoptInputError("position", position, "the IMU position [x, y, z] m "
+                                        "from the rear contact point", "kinematic pseudo roll")
+            phi = kinematic_roll(w, gyro_rate, accel, speed, r)
+            return cls(phi, phi, phi_bar2)
         if source == "accelerometer":
             if accel is None:
                 raise BikeoptInputError("accel", None, "accelerometer readings", "pseudo roll")
             phi = accelerometer_roll(accel)
             return cls(phi, phi, phi_bar2)
-        raise BikeoptInputError("source", source, "'sanjurjo' or 'accelerometer'", "pseudo roll")
+        raise BikeoptInputError("source", source, f"one of {list(PSEUDO_SOURCES)}",
+                                "pseudo roll")
 
     def fused(self, phi_hat) -> np.ndarray:
         """Eq. B.7 with ``W`` evaluated at the given roll estimates, shape (N,)."""
@@ -214,7 +286,7 @@ class KalmanRoll:
     Attributes
     ----------
     phi : ndarray, shape (N,)
-        Posterior roll [rad].
+        Posterior roll [rad] (filtered, or smoothed with ``smooth=True``).
     bias : ndarray, shape (N,)
         Posterior roll-rate gyro bias ``b_x`` [rad/s].
     phi_variance, bias_variance : ndarray, shape (N,)
@@ -229,12 +301,15 @@ class KalmanRoll:
 
 def kalman_roll(gyro, pseudo: PseudoRoll, dt: float, q_phi: float = 9e-4, q_bias: float = 3e-4,
                 r: float = 0.5, phi0: float = 0.0, bias0: float = 0.0,
-                p0=((0.0, 0.0), (0.0, 0.0))) -> KalmanRoll:
-    """The roll Kalman filter with gyroscope-bias state (eq. B.10-B.12).
+                p0=((0.0, 0.0), (0.0, 0.0)), smooth: bool = False) -> KalmanRoll:
+    """The roll Kalman filter with gyroscope-bias state (eq. B.10-B.12), optionally smoothed.
 
     Model: ``[phi, b_x]_k = [[1, -dt], [0, 1]] [phi, b_x]_{k-1} + [dt, 0] omega_x,k-1`` with
     process covariance ``Q_P = diag(q_phi, q_bias) dt`` (eq. B.11) and the measurement
     ``phi_m`` of eq. B.7 (weight at the previous estimate) with variance ``Q_S = r`` (B.12).
+    ``smooth=True`` adds the Rauch-Tung-Striebel backward pass: every estimate then uses the
+    whole record (offline only); the measurements are the forward pass's (its ``W``). The
+    filter itself is :func:`bikeopt.sensors.kalman.angle_bias_kalman`.
 
     Parameters
     ----------
@@ -251,47 +326,67 @@ def kalman_roll(gyro, pseudo: PseudoRoll, dt: float, q_phi: float = 9e-4, q_bias
         Initial state [rad], [rad/s].
     p0 : array_like, shape (2, 2)
         Initial covariance (thesis: zero).
+    smooth : bool
+        Return the fixed-interval (RTS) smoothed estimates; needs ``q_phi, q_bias > 0``.
 
     Returns
     -------
     KalmanRoll
     """
-    dt = require_positive("dt", dt, "kalman roll")
-    r = require_positive("r", r, "kalman roll")
-    for name, value in (("q_phi", q_phi), ("q_bias", q_bias)):
-        if not (math.isfinite(value) and value >= 0):
-            raise BikeoptInputError(name, value, "a finite value >= 0", "kalman roll")
-    P = np.asarray(p0, dtype=float)
-    if P.shape != (2, 2) or not np.allclose(P, P.T) or np.any(np.linalg.eigvalsh(P) < -1e-15):
-        raise BikeoptInputError("p0", P.tolist(), "a symmetric positive semidefinite 2x2 matrix",
-                                "kalman roll")
     wx = _vectors(gyro, "gyro")[:, 0]
-    p, s = _check_pseudo(pseudo, wx.size)
-    n = wx.size
-    phi_out, bias_out, pv_out, bv_out = (np.empty(n) for _ in range(4))
-    qp, qb = q_phi * dt, q_bias * dt
-    inv = 1.0 / pseudo.phi_bar2
-    phi, bias = float(phi0), float(bias0)
-    p00, p01, p11 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
-    prev = [0.0] + wx[:-1].tolist()  # omega_x,k-1 (the first step has no previous sample)
-    exp = math.exp
-    for k in range(n):
-        W = exp(-phi * phi * inv)
-        z = W * p[k] + (1.0 - W) * s[k]
-        # Predict with F = [[1, -dt], [0, 1]].
-        phi = phi + dt * (prev[k] - bias) if k else phi
-        if k:
-            p00, p01, p11 = (p00 - 2.0 * dt * p01 + dt * dt * p11 + qp, p01 - dt * p11,
-                             p11 + qb)
-        # Update with H = [1, 0].
-        S = p00 + r
-        k0, k1 = p00 / S, p01 / S
-        innovation = z - phi
-        phi += k0 * innovation
-        bias += k1 * innovation
-        p00, p01, p11 = (1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01
-        phi_out[k], bias_out[k], pv_out[k], bv_out[k] = phi, bias, p00, p11
-    return KalmanRoll(phi_out, bias_out, pv_out, bv_out)
+    _check_pseudo(pseudo, wx.size)
+    for name, value in (("q_phi", q_phi), ("q_bias", q_bias)):
+        if not (math.isfinite(value) and value >= 0) or (smooth and value == 0):
+            raise BikeoptInputError(name, value, "a finite value >= 0 (> 0 for the smoother)",
+                                    "kalman roll")
+    est = angle_bias_kalman(wx, pseudo.primary, pseudo.secondary, dt, q_phi, q_bias, r, phi0,
+                            bias0, p0, pseudo.phi_bar2, smooth, "kalman roll")
+    return KalmanRoll(est.angle, est.bias, est.angle_variance, est.bias_variance)
+
+
+def kalman_heading(psidot, psi_mag, dt: float, q_psi: float, q_bias: float, r: float,
+                   bias_std: float, smooth: bool = True) -> AngleBias:
+    """Heading from its rate and the magnetometer heading by the angle-bias Kalman filter.
+
+    The same two-state model as the roll (:func:`bikeopt.sensors.kalman.angle_bias_kalman`)
+    with ``psi'`` of eq. B.4 as the rate and the tilt-compensated heading of eq. B.20 as the
+    measurement; the bias state takes up what is left of the gyroscope bias in ``psi'``, so
+    the gyroscope can be trusted over many seconds without drifting. Starts at the first
+    magnetometer heading with variance ``r``.
+
+    Parameters
+    ----------
+    psidot : array_like, shape (N,)
+        Heading rate [rad/s] (eq. B.4).
+    psi_mag : array_like, shape (N,)
+        Magnetometer heading [rad], unwrapped (eq. B.20).
+    dt : float
+        [s].
+    q_psi, q_bias : float
+        Process noise intensities [rad^2/s], [(rad/s)^2/s].
+    r : float
+        Measurement variance [rad^2].
+    bias_std : float
+        Prior standard deviation of the rate bias [rad/s].
+    smooth : bool
+        RTS-smoothed (offline) estimates instead of the forward filter's.
+
+    Returns
+    -------
+    AngleBias
+        ``angle`` is the heading [rad] in the magnetometer's reference (from north).
+    """
+    psi_mag = np.asarray(psi_mag, dtype=float)
+    if psi_mag.ndim != 1 or psi_mag.size == 0:
+        raise BikeoptInputError("psi_mag", psi_mag.shape, "a non-empty (N,) array",
+                                "kalman heading")
+    r = require_positive("r", r, "kalman heading")
+    if not (math.isfinite(bias_std) and bias_std >= 0):
+        raise BikeoptInputError("bias_std", bias_std, "a finite value >= 0 [rad/s]",
+                                "kalman heading")
+    return angle_bias_kalman(psidot, psi_mag, psi_mag, dt, q_psi, q_bias, r, float(psi_mag[0]),
+                             0.0, ((r, 0.0), (0.0, bias_std**2)), None, smooth,
+                             "kalman heading")
 
 
 def complementary_fuse(rate, absolute, dt: float, alpha: float, initial: float = 0.0):
@@ -318,6 +413,16 @@ def _vectors(a, name: str) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != 3:
         raise BikeoptInputError(name, a.shape, "an (N, 3) array of x, y, z components")
     return a
+
+
+def _speed(speed, n: int) -> np.ndarray:
+    if speed is None:
+        raise BikeoptInputError("speed", None, "the forward speed [m/s]", "pseudo roll")
+    try:
+        return np.broadcast_to(np.asarray(speed, dtype=float), (n,))
+    except ValueError:
+        raise BikeoptInputError("speed", np.shape(speed), f"a number or shape ({n},)",
+                                "pseudo roll") from None
 
 
 def _fraction(name: str, value: float) -> float:

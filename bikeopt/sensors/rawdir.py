@@ -18,7 +18,8 @@ Example ``raw.json``::
                      "magnetometer": "calibration/magnetometer.csv",
                      "oscillation": {"files": ["calibration/oscillation_01.csv"],
                                      "spring_stiffness": 555.0, "moment_arm": 0.1},
-                     "handlebar": {"inertia": 0.096, "damping": 0.2663}},
+                     "handlebar": {"inertia": 0.096, "damping": 0.2663},
+                     "imu_position": [0.35, 0.0, -0.95]},
      "runs": [{"run_id": "rider01_v4.5_haptics-on", "file": "runs/rider01_v4.5_haptics-on.csv",
                "rider": "rider01", "speed": 4.5, "condition": "haptics-on",
                "subset": "train", "quiet": 2.0, "trim_start": 2.0}],
@@ -27,7 +28,9 @@ Example ``raw.json``::
 ``quiet`` [s] is an initial stretch of steady upright riding (or standing) used for the gyroscope
 bias and the initial roll; ``trim_start`` [s] is dropped from the converted run. Both default to 0.
 ``handlebar`` is used only when there are no oscillation tests; without either, the thesis's
-values (C.2) are used.
+values (C.2) are used. ``imu_position`` [m] is the IMU's position relative to the rear wheel's
+contact point in the bicycle frame (x forward, y right, z down, so above the ground ``z < 0``);
+the kinematic roll pseudo measurement needs it (docs/sensors.md, "Pseudo measurements").
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ FORMAT_NAME = "bikeopt-raw"
 FORMAT_VERSION = 1
 _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _RUN_KEYS = {"run_id", "file", "rider", "speed", "condition", "subset", "quiet", "trim_start"}
-_CALIBRATION_KEYS = {"upright", "vertical", "magnetometer", "oscillation", "handlebar"}
+_CALIBRATION_KEYS = {"upright", "vertical", "magnetometer", "oscillation", "handlebar",
+                     "imu_position"}
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,8 @@ class RawManifest:
     runs : tuple of RawRun
     truth : str or None
         Ground-truth JSON file, if the recordings are synthetic.
+    imu_position : tuple of 3 float or None
+        IMU position relative to the rear contact point, bicycle frame, z down [m].
     """
 
     folder: Path
@@ -101,6 +107,7 @@ class RawManifest:
     handlebar: tuple | None
     runs: tuple
     truth: str | None = None
+    imu_position: tuple | None = None
 
     def path(self, relative: str) -> Path:
         return self.folder / relative
@@ -115,6 +122,8 @@ class RawManifest:
                                   "moment_arm": self.moment_arm}
         if self.handlebar:
             cal["handlebar"] = {"inertia": self.handlebar[0], "damping": self.handlebar[1]}
+        if self.imu_position is not None:
+            cal["imu_position"] = list(self.imu_position)
         out = {"format": FORMAT_NAME, "version": FORMAT_VERSION,
                "sample_rate": self.sample_rate, "calibration": cal,
                "runs": [r.to_json() for r in self.runs]}
@@ -179,6 +188,9 @@ def read_raw_manifest(folder) -> RawManifest:
                                     "'damping'", where)
         handlebar = (_number(h.get("inertia"), "calibration.handlebar.inertia", where),
                      _number(h.get("damping"), "calibration.handlebar.damping", where, zero=True))
+    imu_position = None
+    if cal.get("imu_position") is not None:
+        imu_position = _position(cal["imu_position"], "calibration.imu_position", where)
     runs_obj = obj.get("runs")
     if not isinstance(runs_obj, list) or not runs_obj:
         raise BikeoptInputError("runs", runs_obj, "a non-empty list of run entries", where)
@@ -193,7 +205,7 @@ def read_raw_manifest(folder) -> RawManifest:
     return RawManifest(folder=folder, sample_rate=rate, upright=upright, vertical=vertical,
                        magnetometer=magnetometer, oscillation_files=files,
                        spring_stiffness=stiffness, moment_arm=arm, handlebar=handlebar,
-                       runs=runs, truth=truth)
+                       runs=runs, truth=truth, imu_position=imu_position)
 
 
 def _run(folder: Path, r, i: int, where: str) -> RawRun:
@@ -222,6 +234,17 @@ def _run(folder: Path, r, i: int, where: str) -> RawRun:
                   quiet=_number(r.get("quiet", 0.0), p + "quiet", where, zero=True),
                   trim_start=_number(r.get("trim_start", 0.0), p + "trim_start", where,
                                      zero=True))
+
+
+def _position(value, field: str, where: str) -> tuple:
+    expected = ("[x, y, z] in m from the rear contact point, bicycle frame with z down "
+                "(an IMU above the ground has z < 0)")
+    ok = (isinstance(value, list) and len(value) == 3
+          and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                  for c in value))
+    if not ok or not value[2] < 0:
+        raise BikeoptInputError(field, value, expected, where)
+    return tuple(float(c) for c in value)
 
 
 def _number(value, field: str, where: str, zero: bool = False) -> float:

@@ -127,7 +127,7 @@ def write_synthetic_raw_dir(out, rides, seed: int = 0,
         spring_stiffness=spring_stiffness if osc else None,
         moment_arm=moment_arm if osc else None,
         handlebar=None if osc else (handlebar.inertia, handlebar.damping),
-        runs=tuple(runs), truth=truth)
+        runs=tuple(runs), truth=truth, imu_position=tuple(model.imu_position))
     write_raw_manifest(manifest)
     return manifest
 
