@@ -178,7 +178,7 @@ class ClosedLoop:
         return Simulation(time=self.dt * np.arange(U.shape[0]), w=U[:, 0], signals=signals,
                           gains=self.rider.gain_dict(K))
 
-    def run(self, U: np.ndarray, K: np.ndarray, order: int = 0, buffer=None) -> np.ndarray:
+    def run(self, U: np.ndarray, K: np.ndarray, order: int = 0) -> np.ndarray:
         """Run the (augmented) step map from rest over inputs ``U`` (N, n_inputs).
 
         Parameters
@@ -195,10 +195,9 @@ class ClosedLoop:
         ndarray, shape (N, n_outputs * n_blocks)
             Blocks of ``n_outputs`` columns: outputs, ``d out / d K_i`` for every gain, then
             ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.sensitivity.pairs`).
-            Written into ``buffer`` when it has that shape.
         """
         run = runner(self.structure, order)
-        _, out = run(np.zeros(run.nz), U, K, self.P, buffer)
+        _, out = run(np.zeros(run.nz), U, K, self.P)
         return out
 
     def derivatives(self, w, gains, remnant=None, order: int = 1):
@@ -321,11 +320,10 @@ class ClosedLoop:
         keep = [slice(None) if c is None else list(c) for c in columns]
         sites = self._gain_sites()
         U = np.zeros((N, self.structure.n_inputs))
-        buffer = np.empty_like(out)
         J = [np.empty((len(sites), N, out.shape[1] if c is None else len(c))) for c in columns]
         for i, (site, col) in enumerate(sites):
             U[:, 1 + site] = -out[:, col]
-            r = self.run(U, K, buffer=buffer)
+            r = self.run(U, K)
             for Jset, k in zip(J, keep, strict=True):
                 Jset[i] = r[:, k]
             U[:, 1 + site] = 0.0
@@ -358,8 +356,8 @@ class ClosedLoop:
         sites = self._gain_sites()
         sidx, cidx = (list(v) for v in zip(*sites, strict=True))
         curved = [int(c) for c in np.flatnonzero(np.any(output_curvature != 0.0, axis=0))]
-        # Only the outputs the cost curves in and the fed-back signals enter the Hessian:
-        # products over all outputs took most of its time (25 ms against 10 ms for 6 gains).
+        # Only the outputs the cost curves in and the fed-back signals enter the Hessian;
+        # products over every output took most of its time.
         Jc, Jm = self._sensitivities(out, K, curved, cidx)  # (n_gains, N, len(set))
         n = len(sites)
         W = (Jc * output_curvature[None, :, curved]).reshape(n, -1)

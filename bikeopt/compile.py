@@ -138,9 +138,7 @@ class LoopRunner:
     def is_compiled(self) -> bool:
         return self._lib is not None
 
-    def __call__(self, z0, U, K, P, out=None):
-        """Run from ``z0``; ``out`` (C-contiguous, shape (N, n_outputs)) receives the outputs
-        when given, which saves fresh memory (page faults cost here as much as the run)."""
+    def __call__(self, z0, U, K, P):
         import numpy as np
 
         U = np.ascontiguousarray(U, dtype=float)
@@ -152,19 +150,14 @@ class LoopRunner:
             import ctypes
 
             zf = np.empty(self.nz)
-            if out is None or out.shape != (n_steps, self.nout) or not out.flags.c_contiguous:
-                out = np.empty((n_steps, self.nout))
+            out = np.empty((n_steps, self.nout))
             ptr = ctypes.POINTER(ctypes.c_double)
             flag = self._fn(*(a.ctypes.data_as(ptr) for a in (z0, U, K, P, zf, out)),
                             n_steps, self.nz, self.nu, self.nout)
             if flag:
                 raise RuntimeError(f"step map {self.step.name()} failed")
             return zf, out
-        zf, res = self._run_vm(z0, U, K, P)
-        if out is not None and out.shape == res.shape:
-            out[...] = res
-            return zf, out
-        return zf, res
+        return self._run_vm(z0, U, K, P)
 
     def _run_vm(self, z0, U, K, P, block: int = 100):
         import numpy as np

@@ -57,15 +57,15 @@ def test_screening_by_simulation_keeps_the_eigenvalue_decision(monkeypatch):
 
 
 def test_smaller_barrier_reaches_the_optimum_of_ipopts_defaults():
-    # The barrier option (mu_init 1e-3) must not change where IPOPT ends:
-    # same start, IPOPT's own defaults (mu_init 0.1, no objective scaling) as the reference,
+    # bikeopt's barrier default (mu_init 1e-3) must not change where IPOPT ends:
+    # same start, IPOPT's own default (mu_init 0.1) as the reference,
     # and both at the generating gains (noise-free data, effort weight 0).
     cost = own_output_cost("haptics-on")
     x0 = VDROP_2_8 * np.array([1.2, 0.7, 0.95, 1.3, 0.8, 1.25])
     lower, upper = multistart.bounds(cost)
     objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
-    x_ref, stats_ref = solve(objective, x0, lower, upper)
-    x, stats = solve(objective, x0, lower, upper, multistart.barrier_options())
+    x_ref, stats_ref = solve(objective, x0, lower, upper, {"ipopt.mu_init": 0.1})
+    x, stats = solve(objective, x0, lower, upper)
     assert stats["success"] and stats_ref["success"]
     np.testing.assert_allclose(x, VDROP_2_8, rtol=1e-6)
     np.testing.assert_allclose(x_ref, VDROP_2_8, rtol=1e-4)

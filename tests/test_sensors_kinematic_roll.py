@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import cumulative_trapezoid
+from sensor_rides import raw_rides
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.sensors import calibration, orientation, pipeline, rawlog, synthetic
@@ -90,16 +91,7 @@ RIDES = [(600, 2.6, "haptics-on"), (601, 4.5, "haptics-off"), (602, 5.6, "haptic
 @pytest.fixture(scope="module")
 def rides():
     """Three 40 s demo rides (80-160 N pulls, 2 s quiet lead-in) as raw logs, with truth."""
-    model = synthetic.SensorModel(magnetometer=False)
-    rng = np.random.default_rng(2025)
-    mis = calibration.from_static_logs(*synthetic.static_logs(model, rng=rng))
-    cal = pipeline.SensorCalibration(mis, imu_position=model.imu_position)
-    out = []
-    for seed, speed, condition in RIDES:
-        truth = demo_truth(seed, 40.0, speed, condition).shifted(2.0)
-        log = rawlog.RawLog("synthetic", "ride", 1000.0, synthetic.ride_log(truth, model, rng=rng))
-        out.append((truth, log, cal))
-    return out
+    return [(truth, log, cal) for truth, log, cal, _ in raw_rides(RIDES, seed=2025)]
 
 
 def _rms_deg(x):

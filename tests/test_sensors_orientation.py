@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import cumulative_trapezoid
+from sensor_rides import raw_rides
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensors import calibration, orientation, pipeline, rawlog, synthetic
+from bikeopt.sensors import orientation, pipeline
 from bikeopt.sensors.kinematics import body_rates, rotation_xyz, specific_force
-from bikeopt.sensors.truth import demo_truth
 
 G = 9.81
 
@@ -185,17 +185,7 @@ RIDES = [(500, 2.6, "haptics-on"), (501, 3.7, "haptics-off"), (502, 4.5, "haptic
 @pytest.fixture(scope="module")
 def synthetic_rides():
     """Four 40 s perturbed rides (2 s quiet lead-in) as validated raw logs, with truth."""
-    model = synthetic.SensorModel(magnetometer=False)
-    rng = np.random.default_rng(2024)
-    mis = calibration.from_static_logs(*synthetic.static_logs(model, rng=rng))
-    cal = pipeline.SensorCalibration(mis, imu_position=model.imu_position)
-    out = []
-    for seed, speed, condition in RIDES:
-        truth = demo_truth(seed, 40.0, speed, condition).shifted(2.0)
-        cols = synthetic.ride_log(truth, model, rng=rng)
-        log = rawlog.RawLog("synthetic", "ride", 1000.0, cols)
-        out.append((truth, log, cal, model))
-    return out
+    return raw_rides(RIDES, seed=2024)
 
 
 def _rms_deg(a, b):

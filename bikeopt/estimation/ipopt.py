@@ -107,7 +107,7 @@ class Objective(_Base):
 
 
 def solve(objective: Objective, x0, lower, upper, options: dict | None = None):
-    """Minimize with IPOPT from ``x0`` within bounds.
+    """Minimize with IPOPT from ``x0`` within bounds (``options`` override the defaults).
 
     Returns
     -------
@@ -116,10 +116,13 @@ def solve(objective: Objective, x0, lower, upper, options: dict | None = None):
         ``success``, ``return_status``, ``iter_count``, ``f``.
     """
     x = ca.MX.sym("x", objective.n)
+    # V_N is about 1e-5 to 1e-3, so IPOPT's default barrier of 0.1 outweighs it and the first
+    # iterations only centre the gains between their bounds; 1e-3 keeps some centring, which
+    # found lower optima than no centring at all (docs/decisions.md).
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "show_eval_warnings": False,
             "ipopt.hessian_approximation": "exact", "ipopt.tol": 1e-12,
-            "ipopt.acceptable_tol": 1e-9, "ipopt.max_iter": 200}
+            "ipopt.acceptable_tol": 1e-9, "ipopt.max_iter": 200, "ipopt.mu_init": 1e-3}
     opts.update(options or {})
     solver = ca.nlpsol("gray_box", "ipopt", {"x": x, "f": objective(x)}, opts)
     res = solver(x0=np.asarray(x0, dtype=float), lbx=np.asarray(lower, dtype=float),

@@ -111,8 +111,7 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
     objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
     t0 = time.perf_counter()
     try:
-        x, stats = solve(objective, x0, lower, upper,
-                         {**barrier_options(), **(ipopt_options or {})})
+        x, stats = solve(objective, x0, lower, upper, ipopt_options)
     except Exception as exc:  # a start that crashes is a failed start, not a failed fit
         return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x0)), float("nan"),
                            "failed", f"{type(exc).__name__}: {exc}", -1,
@@ -129,19 +128,6 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
         status, reason = "converged", stats["return_status"]
     return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x)), float(value), status,
                        reason, stats["iter_count"], time.perf_counter() - t0)
-
-
-def barrier_options() -> dict:
-    """IPOPT options of every start (options passed by the caller win).
-
-    ``V_N`` is small (about 1e-3 at a random start, 4e-5 at the optimum at 2.8 m/s), so IPOPT's
-    default barrier parameter (0.1) outweighs the cost and its first iterations only centre the
-    gains in their bounds (15-63 iterations on 8 starts at 2.8 m/s). Starting the barrier at
-    1e-3 keeps some centring, which on 4 of the 96 reproduction fits led to a lower optimum
-    than scaling the cost to about 10 with the barrier at 1e-8 (which took 11-16 iterations
-    but ended in a worse local optimum there); see ``docs/decisions.md``.
-    """
-    return {"ipopt.mu_init": 1e-3}
 
 
 def bounds(cost: GrayBoxCost):
