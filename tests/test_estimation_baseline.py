@@ -197,7 +197,7 @@ def test_fitness_limit_stops_the_ga():
 @pytest.mark.parametrize("field, value", [
     ("population_factor", 0), ("crossover_fraction", 1.5), ("elite_fraction", 1.0),
     ("max_generations", 0), ("stall_generations", 0), ("penalty", float("nan")),
-    ("method", "Nelder-Mead"), ("fitness_limit", -0.03), ("fitness_limit", float("nan")),
+    ("method", "Nelder-Mead"), ("fitness_limit", float("inf")), ("fitness_limit", float("nan")),
 ])
 def test_bad_settings_are_named(field, value):
     with pytest.raises(BikeoptInputError, match=field):

@@ -80,9 +80,9 @@ class GASettings:
         if not 0.0 <= self.elite_fraction < 1.0:
             raise BikeoptInputError("elite_fraction", self.elite_fraction,
                                     "a fraction in [0, 1)")
-        if not (math.isfinite(self.fitness_limit) and self.fitness_limit >= 0):
+        if not math.isfinite(self.fitness_limit):
             raise BikeoptInputError("fitness_limit", self.fitness_limit,
-                                    "a finite cost >= 0 (0: run the GA to its stall criterion)")
+                                    "a finite cost (below 0: never reached)")
         if self.max_generations is not None and self.max_generations < 1:
             raise BikeoptInputError("max_generations", self.max_generations, "at least 1 or None")
         if self.stall_generations < 1:
