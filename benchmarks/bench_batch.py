@@ -30,7 +30,7 @@ from bikeopt.estimation.fit import fit
 from bikeopt.estimation.problem import load_problem_file
 
 PROBLEM = '''
-from bikeopt.estimation.fitdata import DataSpec
+from bikeopt.estimation.experiment import DataSpec
 from bikeopt.estimation.problem import lateral
 
 GRID = {{"model": ["vdrop", "zero-delay"], "speed": [2.8, 3.6, 4.7, 5.7]}}

@@ -16,8 +16,8 @@ import numpy as np
 import scipy.signal as sig
 from timing import best  # benchmarks/timing.py, beside this script
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle, riders
 
 # Thesis gains at 3.6 m/s for each model and condition (Tables 3.2-3.4, with T_delta feedback);
 # the DOP uses the zero-delay gains as in the thesis's Fig. 3.17.

@@ -5,8 +5,8 @@ its problem file's 16 IPOPT starts, on the built-in default lateral dataset (iss
 under 10 minutes on 2 cores). The step maps are compiled (or loaded from the cache) and the
 non-parametric outputs computed before the clock starts, as in a second run of ``bikeopt
 reproduce``; both are reported separately. The batch runs through
-:func:`bikeopt.batch.report.run` (worker start-up included, as a user sees it) into a temporary
-folder.
+:func:`bikeopt.thesis.reproduction.run` (worker start-up included, as a user sees it) into a
+temporary folder.
 
 Reported: the batch's wall time in minutes and as a ratio against the target, the serial time
 of one warm VDROP fit (2.8 m/s) measured in the same run as the baseline for a "fit
@@ -31,9 +31,9 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from bikeopt.batch import report  # noqa: E402
 from bikeopt.batch.executors import ExecutorSpec  # noqa: E402
 from bikeopt.estimation.fit import fit  # noqa: E402
+from bikeopt.thesis import reproduction as report  # noqa: E402
 
 TARGET_MINUTES = 10.0
 ROOT = Path(__file__).resolve().parent.parent

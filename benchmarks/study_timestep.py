@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle, riders
 from bikeopt.plots import save
 
 GAINS = [-77.17, 2.26, -164.88, 32.75, -63.22, 3.51]  # Table 3.2, 2.8 m/s

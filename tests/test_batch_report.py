@@ -5,13 +5,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bikeopt.batch import report, thesis
-from bikeopt.batch.report_md import lateral_section
 from bikeopt.cli.main import main
 from bikeopt.data import population, synthetic
-from bikeopt.estimation.fitdata import DataSpec, fit_runs
+from bikeopt.estimation.experiment import DataSpec, fit_runs
 from bikeopt.estimation.problem import lateral
 from bikeopt.estimation.result import FitResult
+from bikeopt.thesis import published as thesis
+from bikeopt.thesis import reproduction as report
+from bikeopt.thesis.report import lateral_section
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 

@@ -23,13 +23,13 @@ from bikeopt.batch import ExecutorSpec, expand, result_digest, run_batch
 from bikeopt.batch.tasks import Task
 from bikeopt.cli.main import main
 from bikeopt.data import synthetic
-from bikeopt.estimation.fitdata import DataSpec
+from bikeopt.estimation.experiment import DataSpec
 from bikeopt.estimation.problem import IdentificationProblem, lateral, load_problem_file
 
 SPEEDS = (2.8, 3.6, 4.7, 5.7)
 
 PROBLEM = '''
-from bikeopt.estimation.fitdata import DataSpec
+from bikeopt.estimation.experiment import DataSpec
 from bikeopt.estimation.problem import lateral
 
 GRID = {{"speed": {speeds!r}}}

@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bikeopt import bicycle
-from bikeopt.parameters import (
+from bikeopt.model import bicycle
+from bikeopt.model.parameters import (
     battery_rack_table35,
     meijaard2007,
     merge_into_rear_frame,

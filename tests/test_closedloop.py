@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.errors import BikeoptInputError
-from bikeopt.plant import discrete_plant
-from bikeopt.predictor import predict_literal
-from bikeopt.reference import simulate_reference
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.loop.predictor import predict_literal
+from bikeopt.loop.reference import simulate_reference
+from bikeopt.model import bicycle, riders
+from bikeopt.model.plant import discrete_plant
 
 # Thesis Tables 3.2-3.4, haptics on with T_delta feedback, [K_phidot, K_deltadot, K_phi,
 # K_delta, K_psi, K_Tdelta] per speed [m/s].
@@ -180,7 +180,7 @@ def test_removed_pathway_is_a_fixed_gain():
 
 
 def test_delay_must_be_whole_steps():
-    from bikeopt.delays import THESIS_DELAYS, DelaySet
+    from bikeopt.model.delays import THESIS_DELAYS, DelaySet
 
     delays = DelaySet.from_dict({**THESIS_DELAYS, "phidot": 0.052})
     with pytest.raises(BikeoptInputError, match="delay of phidot = 0.052; expected a whole"):

@@ -8,15 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from bikeopt import bicycle, riders
 from bikeopt.cli.main import main
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.data import load_dataset, truth_gains, truth_signals
 from bikeopt.data.population import LATERAL_GAINS, STEERING_GAINS, TABLE_3_4, TABLE_4_1
 from bikeopt.data.pulses import find_pulses, pulse_train
 from bikeopt.data.synthetic import SENSOR_STD, default_settings, split_riders, synthesize
 from bikeopt.errors import BikeoptInputError
-from bikeopt.plant import continuous_plant, discrete_plant
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle, riders
+from bikeopt.model.plant import continuous_plant, discrete_plant
 
 SMALL = dict(riders=2, duration=12.0, speeds=(2.8, 5.7))
 

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from bikeopt import bicycle, eigen
 from bikeopt.cli.main import main
+from bikeopt.model import bicycle, eigen
 
 
 def test_benchmark_weave_and_capsize_speeds():

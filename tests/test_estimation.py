@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.estimation.cost import LATERAL_COST, CostTerm, FitRun, GrayBoxCost
 from bikeopt.estimation.fit import fit
 from bikeopt.estimation.problem import effort_free, lateral
 from bikeopt.estimation.result import FitResult
-from bikeopt.uncertainty import covariances, monte_carlo
+from bikeopt.estimation.uncertainty import covariances, monte_carlo
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle, riders
 
 # Thesis Table 3.4, haptics on with T_delta feedback.
 TABLE_3_4 = {2.8: [-111.62, 1.80, -248.74, 45.60, -94.18, 4.66],

@@ -8,8 +8,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.baseline import (
     GASettings,
@@ -19,6 +17,8 @@ from bikeopt.estimation.baseline import (
     thesis_uncertainty,
 )
 from bikeopt.estimation.cost import CostTerm, FitRun, GrayBoxCost
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle, riders
 
 # Thesis Table 3.4, VDROP with torque feedback at 3.6 m/s: the synthetic ground truth.
 TRUTH = np.array([-94.83, 3.33, -249.80, 58.12, -125.36, 4.24])

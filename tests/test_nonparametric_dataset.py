@@ -13,9 +13,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.data import Dataset, Run, default_dataset, load_dataset, recording, synthetic
 from bikeopt.errors import BikeoptInputError
+from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.nonparametric.filters import filter_irf
 from bikeopt.nonparametric.groups import analyse_riders, nonparametric_dataset
 from bikeopt.nonparametric.haptics import analyse_haptics

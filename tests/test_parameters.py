@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.parameters import (
+from bikeopt.model.parameters import (
     BenchmarkParameters,
     RigidBody,
     battery_rack_table35,

@@ -26,11 +26,11 @@ from dataclasses import replace
 
 import pytest
 
-from bikeopt import riders
 from bikeopt.data import load_dataset, synthetic, write_dataset
+from bikeopt.estimation.experiment import DataSpec
 from bikeopt.estimation.fit import fit
-from bikeopt.estimation.fitdata import DataSpec
 from bikeopt.estimation.problem import lateral
+from bikeopt.model import riders
 from bikeopt.sensors import pipeline, synthdir
 
 SPEEDS = (2.8, 5.7)

@@ -115,7 +115,7 @@ def prepare_data(tasks) -> dict:
     dict
         ``(dataset, fir) -> hash`` of the data (see :func:`bikeopt.batch.tasks.data_identity`).
     """
-    from bikeopt.estimation import fitdata
+    from bikeopt.estimation import experiment as fitdata
 
     keys = {}
     for spec in sorted({t.problem.data for t in tasks}, key=repr):

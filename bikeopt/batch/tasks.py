@@ -207,7 +207,7 @@ def data_identity(spec) -> dict:
     ``fir.json`` records the dataset's manifest hash and the FIR settings, so a regenerated
     dataset or a changed FIR step changes this hash and a resumed batch fits again.
     """
-    from bikeopt.estimation.fitdata import fir_folder
+    from bikeopt.estimation.experiment import fir_folder
 
     folder = fir_folder(spec.dataset, spec.fir)
     return {"fir_folder": str(folder),

@@ -22,8 +22,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bikeopt import bicycle, eigen
     from bikeopt.errors import BikeoptInputError
+    from bikeopt.model import bicycle, eigen
 
     if args.bicycle == "benchmark" and args.haptics == "off":
         raise BikeoptInputError("--haptics", "off", "'on' for the benchmark bicycle "

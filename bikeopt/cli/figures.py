@@ -12,7 +12,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bikeopt.figures import closedloop_figures
+    from bikeopt.plots.thesis_figures import closedloop_figures
 
     for path in closedloop_figures(args.out):
         print(f"wrote {path}")

@@ -33,9 +33,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bikeopt.batch import report
     from bikeopt.batch.executors import ExecutorSpec, available_cores
     from bikeopt.errors import BikeoptInputError
+    from bikeopt.thesis import reproduction as report
 
     if args.starts is not None and args.starts < 1:
         raise BikeoptInputError("--starts", args.starts, "at least 1")

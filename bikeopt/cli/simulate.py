@@ -49,10 +49,10 @@ def register(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from bikeopt import bicycle, riders
-    from bikeopt.closedloop import ClosedLoop
     from bikeopt.errors import BikeoptInputError
     from bikeopt.io import write_csv
+    from bikeopt.loop.closedloop import ClosedLoop
+    from bikeopt.model import bicycle, riders
 
     if not args.duration > 0:
         raise BikeoptInputError("--duration", args.duration, "a duration > 0 s")

@@ -3,12 +3,12 @@
 The rider models run at ``dt = 5`` ms (CONVENTIONS.md). A synthetic run is made in three steps:
 
 1. the perturbation ``w`` and the remnant are sequences on the 5 ms grid, held over each step;
-2. the closed loop (:meth:`bikeopt.closedloop.ClosedLoop.simulate`) is run at 5 ms from rest,
+2. the closed loop (:meth:`bikeopt.loop.closedloop.ClosedLoop.simulate`) is run at 5 ms from rest,
    which gives the plant state ``x_k`` and the inputs ``[a_k, (T_int,k,) w_k]`` of every step;
 3. the record at ``dt / up`` (1 ms) is the continuous plant between the steps with those inputs
    held: ``x(t_k + j dt/up) = Phi_j x_k + Gamma_j u_k`` with ``(Phi_j, Gamma_j)`` the exact
-   zero-order-hold matrices over ``j dt/up`` (:func:`bikeopt.plant.zoh`). This equals running the
-   plant discretized at 1 ms (``Phi_1^j``), and every ``up``-th sample is the 5 ms simulation.
+   zero-order-hold matrices over ``j dt/up`` (:func:`bikeopt.model.plant.zoh`). This equals running
+   the plant discretized at 1 ms (``Phi_1^j``), and every ``up``-th sample is the 5 ms simulation.
 
 The steering plant (chapter 4) has no heading state; heading is kinematic
 (eq. 3.3, ``psi' = (v delta + c delta') cos(lambda) / w``) and does not feed back, so the
@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from bikeopt import bicycle as bicycles
-from bikeopt import riders
-from bikeopt.closedloop import ClosedLoop
-from bikeopt.neuromuscular import NeuromuscularParameters, schwab2013
-from bikeopt.plant import continuous_plant, zoh
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle as bicycles
+from bikeopt.model import riders
+from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
+from bikeopt.model.plant import continuous_plant, zoh
 
 DT = 0.005
 """Simulation step [s] of the rider models."""

@@ -32,7 +32,7 @@ from bikeopt.data.format import SIGNALS, SUBSETS, Run
 from bikeopt.data.pulses import PulseSettings
 from bikeopt.data.writer import DatasetWriter, write_run
 from bikeopt.errors import BikeoptInputError, require_positive
-from bikeopt.neuromuscular import schwab2013
+from bikeopt.model.neuromuscular import schwab2013
 
 GENERATOR = "bikeopt.data.synthetic"
 GENERATOR_VERSION = 1

@@ -14,7 +14,8 @@ estimate gives the covariance ``cov = V_N H^-1`` (eq. 3.14) and the coefficients
 - the descent is SciPy's L-BFGS-B (bounds of 3.2.3) or BFGS (no bounds) with finite-difference
   gradients (``jac=None``) from the GA's best individual;
 - the covariance uses the descent's inverse-Hessian estimate (``res.hess_inv``) in place of the
-  exact Hessian, through :func:`bikeopt.uncertainty.covariances` (a gain at a bound is left out).
+  exact Hessian, through :func:`bikeopt.estimation.uncertainty.covariances` (a gain at a bound
+  is left out).
 
 Unstable trial gains make :meth:`GrayBoxCost.value` return NaN; both stages see a large finite
 penalty instead (costs above the penalty are capped to it). Every cost evaluation is counted and
@@ -31,7 +32,7 @@ import numpy as np
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.multistart import bounds
-from bikeopt.uncertainty import covariances
+from bikeopt.estimation.uncertainty import covariances
 
 
 @dataclass(frozen=True)
@@ -110,7 +111,7 @@ class BaselineResult:
         bound).
     cv_asymptotic : dict
         The asymptotic least-squares CVs from the same Hessian estimate (see
-        :mod:`bikeopt.uncertainty`).
+        :mod:`bikeopt.estimation.uncertainty`).
     at_bound : tuple of str
     hessian_inverse : ndarray, shape (p, p)
         The descent's inverse-Hessian estimate of ``V_N``.
@@ -342,7 +343,7 @@ def descend(fn, x0, lower, upper, method: str = "L-BFGS-B", options: dict | None
 def thesis_uncertainty(names, theta, value: float, hess_inv, n_residuals: int, lower, upper):
     """Eq. 3.14-3.16 from a descent's inverse-Hessian estimate.
 
-    ``H = hess_inv^-1`` is passed to :func:`bikeopt.uncertainty.covariances`, which forms
+    ``H = hess_inv^-1`` is passed to :func:`bikeopt.estimation.uncertainty.covariances`, which forms
     ``cov = V_N H^-1`` (thesis) and ``2 V_N / (m - p) H^-1`` (asymptotic), leaving out gains at a
     bound (reduced Hessian).
     """

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.errors import BikeoptInputError
+from bikeopt.loop.closedloop import ClosedLoop
 
 DIVERGED = 1e6
 """Outputs larger than this (rad, N m) mean the trial gains destabilised the loop."""

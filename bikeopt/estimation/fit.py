@@ -11,7 +11,7 @@ from bikeopt.estimation.cost import GrayBoxCost
 from bikeopt.estimation.multistart import bounds, multistart
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.result import FitResult, versions
-from bikeopt.uncertainty import covariances
+from bikeopt.estimation.uncertainty import covariances
 
 COST_ATOL = 1e-14
 """Absolute slack when counting starts at the best cost (noise-free optima are ~1e-16)."""

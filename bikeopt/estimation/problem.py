@@ -14,12 +14,12 @@ import itertools
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.cost import LATERAL_COST, STEERING_COST, CostTerm, GrayBoxCost
-from bikeopt.estimation.fitdata import DataSpec, fit_runs
-from bikeopt.riders import RiderModel
+from bikeopt.estimation.experiment import DataSpec, fit_runs
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.model import bicycle, riders
+from bikeopt.model.riders import RiderModel
 
 CONDITIONS = {
     "haptics-on": "haptics on with T_delta feedback",
@@ -45,7 +45,7 @@ class IdentificationProblem:
     name : str
         Label, e.g. ``vdrop/haptics-on/2.8``.
     model : str
-        Rider model kind (see :data:`bikeopt.riders.KINDS`).
+        Rider model kind (see :data:`bikeopt.model.riders.KINDS`).
     condition : str
         Model condition, a key of :data:`CONDITIONS`.
     speed : float

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 
-from bikeopt.eigen import EigenAnalysis
+from bikeopt.model.eigen import EigenAnalysis
 
 
 def root_locus(analysis: EigenAnalysis, ax=None):

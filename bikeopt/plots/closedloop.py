@@ -12,7 +12,7 @@ _LABELS = {"w": "w [N]", "phidot": "roll rate [rad/s]", "deltadot": "steer rate 
 
 
 def signals_figure(sim, names=("w", "phi", "delta", "psi", "T_delta"), title=""):
-    """Stacked time histories of a :class:`~bikeopt.closedloop.Simulation`."""
+    """Stacked time histories of a :class:`~bikeopt.loop.closedloop.Simulation`."""
     names = [n for n in names if n == "w" or n in sim.signals]
     fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.6 * len(names)))
     for ax, name in zip(np.atleast_1d(axes), names, strict=True):

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bikeopt.bicycle import GRAVITY
 from bikeopt.errors import BikeoptInputError
+from bikeopt.model.bicycle import GRAVITY
 from bikeopt.sensors import rawlog
 from bikeopt.sensors.kinematics import rotation_xyz
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bikeopt.bicycle import GRAVITY
+from bikeopt.model.bicycle import GRAVITY
 
 
 def rotation_xyz(phi, theta, psi) -> np.ndarray:

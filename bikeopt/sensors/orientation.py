@@ -28,8 +28,8 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import butter, sosfiltfilt
 
-from bikeopt.bicycle import GRAVITY
 from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.model.bicycle import GRAVITY
 from bikeopt.sensors.kalman import AngleBias, angle_bias_kalman
 from bikeopt.sensors.kinematics import kinematic_roll
 from bikeopt.sensors.torque import spline_derivatives

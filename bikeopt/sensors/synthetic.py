@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bikeopt.bicycle import GRAVITY
 from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.model.bicycle import GRAVITY
 from bikeopt.sensors import rawlog
 from bikeopt.sensors.kinematics import body_rates, rotation_xyz, specific_force
 from bikeopt.sensors.steerbywire import (

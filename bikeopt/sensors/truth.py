@@ -160,7 +160,7 @@ def demo_truth(seed: int = 0, duration: float = 30.0, speed: float = 4.5,
     -------
     Truth
     """
-    from bikeopt import bicycle
+    from bikeopt.model import bicycle
 
     duration = require_positive("duration", duration, "demo truth")
     rate = require_positive("rate", rate, "demo truth")

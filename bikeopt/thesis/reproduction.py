@@ -3,7 +3,7 @@
 The thesis's problem files (``problems/``) are run as one batch (so the workers stay busy
 across files) into ``OUT/<problem file stem>/`` (the layout of ``bikeopt run``: ``fits/``,
 tables, ``figures/``), then Table 3.1 is evaluated without fitting (:func:`validation_vafs`)
-and ``OUT/report.md`` sets every number beside the thesis's (:mod:`bikeopt.batch.thesis`).
+and ``OUT/report.md`` sets every number beside the thesis's (:mod:`bikeopt.thesis.published`).
 Everything is resumable: finished fits are kept, so the command can be stopped and rerun, and
 ``report_only`` rebuilds the report from the stored fits.
 """
@@ -183,7 +183,7 @@ def table_3_1(p: Plan, found: dict) -> list[dict]:
 @functools.lru_cache(maxsize=4)
 def _truth_file(dataset: str, fir: str | None) -> dict:
     """``truth.json`` of a dataset, found through its FIR results (no signal is loaded)."""
-    from bikeopt.estimation.fitdata import fir_folder
+    from bikeopt.estimation.experiment import fir_folder
 
     summary = json.loads((fir_folder(dataset, fir) / "fir.json").read_text())
     path = Path(summary["dataset"]["path"]) / "truth.json"
@@ -252,8 +252,8 @@ def estimate(p: Plan, found: dict, workers: int) -> list[str]:
 
 
 def write_report(p: Plan, found: dict, rows_3_1: list, summary=None) -> Path:
-    """Write ``OUT/report.md`` (see :mod:`bikeopt.batch.report_md`)."""
-    from bikeopt.batch.report_md import render
+    """Write ``OUT/report.md`` (see :mod:`bikeopt.thesis.report`)."""
+    from bikeopt.thesis.report import render
 
     truths = {part.stem: [truth_of(r) for _, r in found.get(part.stem, [])] for part in p.parts}
     text = render(p, found, truths, rows_3_1, generator_settings(found), summary)

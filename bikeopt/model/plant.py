@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from bikeopt.bicycle import BicycleModel
 from bikeopt.errors import require_positive
-from bikeopt.neuromuscular import NeuromuscularParameters, schwab2013
+from bikeopt.model.bicycle import BicycleModel
+from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 
 
 @dataclass(frozen=True, eq=False)

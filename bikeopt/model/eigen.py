@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from bikeopt.bicycle import BicycleModel
 from bikeopt.errors import BikeoptInputError
+from bikeopt.model.bicycle import BicycleModel
 
 _IMAG_TOL = 1e-6  # relative to the eigenvalue magnitude: defective zero eigenvalues split ~1e-8
 _SIGN_TOL = 1e-9  # real parts this close to zero are treated as zero, not as a sign

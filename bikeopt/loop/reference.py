@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bikeopt.closedloop import ClosedLoop
-from bikeopt.plant import discrete_plant
-from bikeopt.predictor import predict_literal
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.loop.predictor import predict_literal
+from bikeopt.model.plant import discrete_plant
 
 
 def simulate_reference(loop: ClosedLoop, w, gains, remnant=None, predictions: bool = False):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bikeopt.batch import thesis
+from bikeopt.thesis import published as thesis
 
 CONDITION_TITLES = {"haptics-on": "haptics on, with T_delta feedback",
                     "no-torque-feedback": "haptics on, without T_delta feedback",

@@ -19,8 +19,8 @@ import hashlib
 
 import casadi as ca
 
-from bikeopt.compile import LoopRunner
-from bikeopt.stepmaps import Structure, step_map
+from bikeopt.loop.compile import LoopRunner
+from bikeopt.loop.stepmap import Structure, step_map
 
 
 def structure_key(structure: Structure) -> str:

@@ -4,7 +4,7 @@ Two forms share one signature:
 
 - the **delay-free form** (state = the plant, 6 or 7 states) for the zero-delay model and for
   VDROP/DOP with a perfect internal model, where the predictor error is a precomputed filter of
-  the disturbance fed in as the input ``E`` (see :func:`bikeopt.predictor.disturbance_filter`);
+  the disturbance fed in as the input ``E`` (see :func:`bikeopt.loop.predictor.disturbance_filter`);
 - the **general form** with explicit delay lines (shift registers) for the measurements, the
   efference copy, the internal neuromuscular model and past predictions, used by the
   variable-delay and cocontraction models and by VDROP/DOP with an imperfect internal model.
@@ -95,7 +95,7 @@ class Structure:
 
     @property
     def segment_bounds(self) -> list[tuple[int, int]]:
-        from bikeopt.predictor import levels
+        from bikeopt.loop.predictor import levels
 
         lv = levels(self.steps)
         return list(zip(lv[:-1], lv[1:], strict=True))

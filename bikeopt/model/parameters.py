@@ -89,7 +89,7 @@ def steer_by_wire_table35() -> BenchmarkParameters:
 
     Without the battery rack; merge :func:`battery_rack_table35` to add it. These parameters do
     NOT reproduce the matrices of thesis Table 3.6 (they give M[0,0] of about 50, not 129.56), so
-    the steer-by-wire presets in :mod:`bikeopt.bicycle` are defined by the printed matrices.
+    the steer-by-wire presets in :mod:`bikeopt.model.bicycle` are defined by the printed matrices.
 
     One value differs from the print: Table 3.5 gives ``IFyy = 0.195`` kg m^2 with
     ``IFxx = 0.096``, which breaks the triangle inequality of a wheel (``IFyy <= 2 IFxx``), so

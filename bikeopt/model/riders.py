@@ -21,9 +21,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from bikeopt.bicycle import BicycleModel
-from bikeopt.delays import LATERAL_CHANNELS, STEERING_CHANNELS, DelaySet
 from bikeopt.errors import BikeoptInputError, require_finite
+from bikeopt.model.bicycle import BicycleModel
+from bikeopt.model.delays import LATERAL_CHANNELS, STEERING_CHANNELS, DelaySet
 
 KINDS = ("zero-delay", "variable-delay", "vdrop", "dop", "cocontraction")
 

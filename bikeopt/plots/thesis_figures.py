@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bikeopt import bicycle, riders
-from bikeopt.closedloop import ClosedLoop
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.loop.reference import simulate_reference
+from bikeopt.model import bicycle, riders
 from bikeopt.plots import closedloop as plots
 from bikeopt.plots import save
-from bikeopt.reference import simulate_reference
 
 THESIS_GAINS_2_8 = {  # Tables 3.2, 3.3, 3.4 at 2.8 m/s, haptics on with T_delta feedback
     "zero-delay": [-77.17, 2.26, -164.88, 32.75, -63.22, 3.51],

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError, require_finite
-from bikeopt.parameters import BenchmarkParameters, meijaard2007
+from bikeopt.model.parameters import BenchmarkParameters, meijaard2007
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s^2] used throughout (CONVENTIONS.md)."""

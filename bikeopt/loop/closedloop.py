@@ -4,7 +4,7 @@
 the discrete loop of CONVENTIONS.md (``dt = 5`` ms, everything at rest at ``k = 0``,
 ``y_k = C x_k``, ``a_k`` from information available at step ``k``,
 ``x_{k+1} = A x_k + B a_k + H w_k``). It chooses the form of the step map
-(:mod:`bikeopt.stepmaps`): the 7-state delay-free form whenever it is exact (zero delay, or a
+(:mod:`bikeopt.loop.stepmap`): the 7-state delay-free form whenever it is exact (zero delay, or a
 predictor with a perfect internal model), the general form with delay lines otherwise.
 
 A remnant ``r_k`` [N m] may be added to the neural command: ``a_k = -K s_k + r_k``. It is part of
@@ -19,14 +19,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from bikeopt.bicycle import BicycleModel
 from bikeopt.errors import BikeoptInputError, require_positive
-from bikeopt.neuromuscular import NeuromuscularParameters, schwab2013
-from bikeopt.plant import discrete_plant
-from bikeopt.predictor import disturbance_filter, segments
-from bikeopt.riders import RiderModel
-from bikeopt.sensitivity import adjoint_runner, pairs, runner
-from bikeopt.stepmaps import Structure, step_map
+from bikeopt.loop.derivatives import adjoint_runner, pairs, runner
+from bikeopt.loop.predictor import disturbance_filter, segments
+from bikeopt.loop.stepmap import Structure, step_map
+from bikeopt.model.bicycle import BicycleModel
+from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
+from bikeopt.model.plant import discrete_plant
+from bikeopt.model.riders import RiderModel
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +72,7 @@ class ClosedLoop:
     rider : RiderModel
         The rider; its ``internal_model`` (None: perfect) is used by predictors.
     neuromuscular : NeuromuscularParameters, optional
-        Default :func:`bikeopt.neuromuscular.schwab2013`.
+        Default :func:`bikeopt.model.neuromuscular.schwab2013`.
     dt : float
         Time step [s], default 0.005.
     """
@@ -122,7 +122,7 @@ class ClosedLoop:
 
     @property
     def output_units(self) -> tuple:
-        from bikeopt.delays import CHANNEL_UNITS
+        from bikeopt.model.delays import CHANNEL_UNITS
 
         units = {**CHANNEL_UNITS, "a": "N m", "T_ref": "N m", "T_int": "N m"}
         units.update({f"s_{c}": u for c, u in CHANNEL_UNITS.items()})
@@ -194,7 +194,7 @@ class ClosedLoop:
         -------
         ndarray, shape (N, n_outputs * n_blocks)
             Blocks of ``n_outputs`` columns: outputs, ``d out / d K_i`` for every gain, then
-            ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.sensitivity.pairs`).
+            ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.loop.derivatives.pairs`).
         """
         run = runner(self.structure, order)
         _, out = run(np.zeros(run.nz), U, K, self.P)
@@ -271,7 +271,7 @@ class ClosedLoop:
     def injection_gradient(self, output_gradient, K) -> np.ndarray:
         """Derivative of a cost with respect to the injections ``r_k`` (and ``q_k``).
 
-        One backward pass of the transposed loop (:func:`bikeopt.sensitivity.adjoint_runner`).
+        One backward pass of the transposed loop (:func:`bikeopt.loop.derivatives.adjoint_runner`).
 
         Returns
         -------
