@@ -23,22 +23,23 @@ import tempfile
 from pathlib import Path
 
 from bikeopt.batch import ExecutorSpec, expand, result_digest, run_batch
-from bikeopt.batch.executors import available_cores
 from bikeopt.cli.main import main as bikeopt
 from bikeopt.data import synthetic
-from bikeopt.estimation.fit import fit
-from bikeopt.estimation.problem import load_problem_file
+from bikeopt.estimation import FitSettings, fit, load_problem_file
+from bikeopt.runtime import available_cores
 
 PROBLEM = '''
-from bikeopt.estimation.experiment import DataSpec
-from bikeopt.estimation.problem import lateral
+from bikeopt.estimation import FitSettings, NonparametricOutputs
+from bikeopt.model.riders import model as rider_model
+from bikeopt.thesis.conditions import lateral_problem
 
 GRID = {{"model": ["vdrop", "zero-delay"], "speed": [2.8, 3.6, 4.7, 5.7]}}
+SETTINGS = FitSettings(starts={starts}, seed=0)
 
 
 def problem(model="vdrop", speed=2.8):
-    return lateral(model, "haptics-on", speed, starts={starts}, seed=0,
-                   data=DataSpec(dataset={dataset!r}, fir={fir!r}))
+    return lateral_problem(rider_model(model), "haptics-on", speed,
+                           data=NonparametricOutputs(dataset={dataset!r}, fir={fir!r}))
 '''
 
 
@@ -66,7 +67,7 @@ def main() -> None:
                                        fir=str(tmp / "fir")))
         tasks = expand(load_problem_file(path), figure=False)
         for t in {t.problem.model: t for t in tasks}.values():  # compile each structure once
-            fit(t.problem.with_changes(starts=1))
+            fit(t.problem, FitSettings(starts=1))
         print(f"batch: {len(tasks)} fits of {args.starts} starts on {args.duration:g} s runs; "
               f"{available_cores()} cores available, load average "
               f"{os.getloadavg()[0]:.2f}")

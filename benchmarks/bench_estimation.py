@@ -48,10 +48,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from scipy_route import scipy_route  # noqa: E402
 
+from bikeopt.estimation import load_problem  # noqa: E402
 from bikeopt.estimation.baseline import GASettings, fit_baseline  # noqa: E402
 from bikeopt.estimation.cost import FitRun, GrayBoxCost  # noqa: E402
 from bikeopt.estimation.multistart import multistart  # noqa: E402
-from bikeopt.estimation.problem import load_problem  # noqa: E402
 
 RTOL = 1e-6
 

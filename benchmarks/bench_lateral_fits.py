@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bikeopt.batch.executors import ExecutorSpec  # noqa: E402
-from bikeopt.estimation.fit import fit  # noqa: E402
+from bikeopt.estimation import FitSettings, fit  # noqa: E402
 from bikeopt.thesis import reproduction as report  # noqa: E402
 
 TARGET_MINUTES = 10.0
@@ -53,15 +53,15 @@ def main(argv=None) -> int:
         for t in p.tasks:  # compile every structure and compute the FIR outputs once
             key = (t.problem.model, t.problem.condition)
             if key not in warm:
-                warm[key] = fit(t.problem.with_changes(starts=1))
+                warm[key] = fit(t.problem, FitSettings(starts=1))
         prep = time.perf_counter() - t0
         one = next(t for t in p.tasks if (t.problem.model, t.problem.condition, t.problem.speed)
                    == ("vdrop", "haptics-on", 2.8))
         t0 = time.perf_counter()
-        fit(one.problem)
+        fit(one.problem, one.settings)
         single = time.perf_counter() - t0
         print(f"{len(p.tasks)} fits; preparation (compile or load, FIR) {prep:.1f} s; one warm "
-              f"VDROP fit at 2.8 m/s ({one.problem.starts} starts) {single:.1f} s serially; "
+              f"VDROP fit at 2.8 m/s ({one.settings.starts} starts) {single:.1f} s serially; "
               f"load average {os.getloadavg()[0]:.2f}", flush=True)
         summary = report.run(p, ExecutorSpec(workers=args.workers), resume=False,
                              progress=True, figures=False)

@@ -142,9 +142,10 @@ def scipy_route(cost, seed: int, budget: float = 120.0, penalty: float = 1e3
 
 
 def _self_check():
-    from bikeopt.estimation.cost import LATERAL_COST, FitRun, GrayBoxCost
+    from bikeopt.estimation.cost import FitRun, GrayBoxCost
     from bikeopt.loop.closedloop import ClosedLoop
     from bikeopt.model import bicycle, riders
+    from bikeopt.thesis.conditions import LATERAL_COST
 
     loop = ClosedLoop(bicycle.steer_by_wire("on"), 3.6, riders.vdrop())
     truth = np.array([-94.83, 3.33, -249.80, 58.12, -125.36, 4.24])

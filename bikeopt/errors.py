@@ -38,6 +38,10 @@ class BikeoptInputError(BikeoptError, ValueError):
         prefix = f"{where}: " if where else ""
         super().__init__(f"{prefix}{field} = {_short(value)}; expected {expected}")
 
+    def __reduce__(self):
+        # Rebuilt from its parts when it crosses a process boundary (a worker's error).
+        return type(self), (self.field, self.value, self.expected, self.where)
+
 
 def _short(value: Any) -> str:
     if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:

@@ -6,25 +6,16 @@ import numpy as np
 import pytest
 
 from bikeopt.cli.main import main
-from bikeopt.data import population, synthetic
-from bikeopt.estimation.experiment import DataSpec, fit_runs
-from bikeopt.estimation.problem import lateral
+from bikeopt.data import synthetic
+from bikeopt.estimation import FitSettings, NonparametricOutputs
 from bikeopt.estimation.result import FitResult
+from bikeopt.model.riders import vdrop
 from bikeopt.thesis import published as thesis
 from bikeopt.thesis import reproduction as report
+from bikeopt.thesis.conditions import lateral_problem
 from bikeopt.thesis.report import lateral_section
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
-
-
-def test_thesis_tables_agree_with_the_generators_independent_transcription():
-    # bikeopt.data.population transcribed Table 3.4 (two columns) and Table 4.1 separately.
-    for cond in ("haptics-on", "haptics-off"):
-        for speed, gains in population.TABLE_3_4[cond].items():
-            ours = thesis.TABLE_3_4[cond][speed]["value"]
-            assert tuple(ours[g] for g in thesis.LATERAL_GAINS) == gains
-    assert thesis.TABLE_4_1 == population.TABLE_4_1
-    assert thesis.STEERING_GAINS == population.STEERING_GAINS
 
 
 def test_gains_removed_from_a_model_are_blank_in_the_thesis_tables():
@@ -42,18 +33,17 @@ def tiny(tmp_path_factory):
     dataset = synthetic.synthesize(settings, root / "data")
     assert main(["fir", str(dataset), "--out", str(root / "fir"), "--no-progress",
                  "--no-figures"]) == 0
-    return DataSpec(dataset=str(dataset), fir=str(root / "fir"))
+    return NonparametricOutputs(dataset=str(dataset), fir=str(root / "fir"))
 
 
 def test_validation_vafs_simulate_the_training_gains_on_the_validation_rider(tiny):
-    problem = lateral("vdrop", "haptics-on", 3.6, data=tiny)
-    gains = dict(zip(problem.rider().free_gains, population.TABLE_3_4["haptics-on"][3.6],
-                     strict=True))
+    problem = lateral_problem(vdrop(), "haptics-on", 3.6, data=tiny)
+    gains = thesis.lateral_gains("3.4", "haptics-on", 3.6)
     got = report.validation_vafs(problem, gains)
     # Independently: the validation runs' targets against ClosedLoop.simulate at the gains.
-    runs, info = fit_runs(DataSpec(dataset=tiny.dataset, fir=tiny.fir, subset="validation"),
-                          3.6, ("phi", "delta", "psi"))
-    train_rider = fit_runs(tiny, 3.6, ("phi",))[1]["rider"]
+    validation = NonparametricOutputs(dataset=tiny.dataset, fir=tiny.fir, subset="validation")
+    runs, info = validation.load(3.6, ("phi", "delta", "psi"))
+    train_rider = tiny.load(3.6, ("phi",))[1]["rider"]
     assert got["data"]["rider"] == info["rider"] != train_rider
     loop = problem.loop()
     for ch in ("phi", "delta", "psi"):
@@ -66,10 +56,9 @@ def test_validation_vafs_simulate_the_training_gains_on_the_validation_rider(tin
     assert 50.0 < got["vaf"]["delta"] <= 100.0
 
 
-def fake(condition, speed, estimates, seconds=60.0, model="vdrop"):
+def fake(condition, speed, estimates, seconds=60.0):
     return FitResult(
-        problem={"name": f"{model}/{condition}/{speed}", "model": model, "condition": condition,
-                 "speed": speed, "data": {"dataset": "default:lateral", "fir": None}},
+        problem=lateral_problem(vdrop(), condition, speed), settings=FitSettings(),
         estimates=estimates, fixed={}, units={}, cost=1e-4,
         cv_thesis={g: 0.0123 for g in estimates}, cv_asymptotic={}, std_asymptotic={},
         std_thesis={}, at_bound=(), vaf={"phi": 80.0, "delta": 97.0, "psi": 95.0}, starts=(),

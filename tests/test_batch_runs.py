@@ -23,21 +23,25 @@ from bikeopt.batch import ExecutorSpec, expand, result_digest, run_batch
 from bikeopt.batch.tasks import Task
 from bikeopt.cli.main import main
 from bikeopt.data import synthetic
-from bikeopt.estimation.experiment import DataSpec
-from bikeopt.estimation.problem import IdentificationProblem, lateral, load_problem_file
+from bikeopt.estimation import FitSettings, IdentificationProblem, NonparametricOutputs
+from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.model.riders import zero_delay
+from bikeopt.thesis.conditions import lateral_problem
 
 SPEEDS = (2.8, 3.6, 4.7, 5.7)
 
 PROBLEM = '''
-from bikeopt.estimation.experiment import DataSpec
-from bikeopt.estimation.problem import lateral
+from bikeopt.estimation import FitSettings, NonparametricOutputs
+from bikeopt.model.riders import zero_delay
+from bikeopt.thesis.conditions import lateral_problem
 
 GRID = {{"speed": {speeds!r}}}
+SETTINGS = FitSettings(starts=2)
 
 
-def problem(condition="haptics-on", speed=2.8, starts=2, seed=0):
-    return lateral("zero-delay", condition, speed, starts=starts, seed=seed,
-                   data=DataSpec(dataset={dataset!r}, fir={fir!r}))
+def problem(condition="haptics-on", speed=2.8):
+    return lateral_problem(zero_delay(), condition, speed,
+                           data=NonparametricOutputs(dataset={dataset!r}, fir={fir!r}))
 '''
 
 
@@ -49,10 +53,10 @@ def data(tmp_path_factory):
     dataset = synthetic.synthesize(settings, root / "data")
     fir = root / "fir"
     assert main(["fir", str(dataset), "--out", str(fir), "--no-progress", "--no-figures"]) == 0
-    return DataSpec(dataset=str(dataset), fir=str(fir))
+    return NonparametricOutputs(dataset=str(dataset), fir=str(fir))
 
 
-def write_problem(path: Path, data: DataSpec, speeds=SPEEDS) -> Path:
+def write_problem(path: Path, data: NonparametricOutputs, speeds=SPEEDS) -> Path:
     path.write_text(PROBLEM.format(speeds=list(speeds), dataset=data.dataset, fir=data.fir))
     return path
 
@@ -148,7 +152,7 @@ def test_a_failing_task_is_recorded_and_the_batch_completes(data, reference, tmp
     assert f"FAILED {bad}: BikeoptInputError: speed = 9.9" in printed
     assert "3 tasks on 2 local processes: 2 done, 1 failed" in printed
     record = json.loads((out / "fits" / f"{bad}.failed.json").read_text())
-    assert "speed = 9.9" in record["error"] and "fit_runs" in record["traceback"]
+    assert "speed = 9.9" in record["error"] and "_choose" in record["traceback"]
     good = ("zero-delay_haptics-on_2.8", "zero-delay_haptics-on_3.6")
     assert digests(out) == {k: reference["digests"][k] for k in good}
     assert sorted(p.name for p in (out / "figures").glob("fit_*.png")) == [
@@ -161,7 +165,7 @@ def test_a_failing_task_is_recorded_and_the_batch_completes(data, reference, tmp
 class CrashingProblem(IdentificationProblem):
     """A problem whose build kills its worker process (as a segfault in the solver would)."""
 
-    def build(self):
+    def build(self, products=None):
         os._exit(3)
 
 
@@ -169,9 +173,11 @@ class CrashingProblem(IdentificationProblem):
 def test_a_task_that_kills_its_worker_fails_alone(data, reference, tmp_path):
     ok = expand(load_problem_file(write_problem(tmp_path / "tiny.py", data, speeds=(2.8, 3.6))),
                 figure=False)
-    base = lateral("zero-delay", "haptics-on", 4.7, starts=2, data=data)
+    base = lateral_problem(zero_delay(), "haptics-on", 4.7, data=data)
     crash = CrashingProblem(**{f: getattr(base, f) for f in base.__dataclass_fields__})
-    tasks = [ok[0], Task("crash", 1, crash), Task(ok[1].task_id, 2, ok[1].problem)]
+    settings = FitSettings(starts=2)
+    tasks = [ok[0], Task("crash", 1, crash, settings),
+             Task(ok[1].task_id, 2, ok[1].problem, settings)]
     summary = run_batch(tasks, tmp_path / "out", ExecutorSpec(workers=2), progress=False)
     assert [tid for tid, _ in summary.failed] == ["crash"]
     assert "worker process died 2 times" in dict(summary.failed)["crash"]
@@ -209,19 +215,23 @@ def test_an_altered_number_fails_the_checksum(data, reference, tmp_path):
     assert check.state == "corrupt" and "checksum" in check.reason
     assert TaskStore(out).check(tasks[1]).state == "done"
     # The same file read for a task with other settings is out of date, not a result.
-    changed = Task(tasks[1].task_id, 1, tasks[1].problem.with_changes(starts=3))
+    changed = Task(tasks[1].task_id, 1, tasks[1].problem, tasks[1].settings.with_changes(starts=3))
     assert TaskStore(out).check(changed).state == "changed"
+    # Edited numbers with the checksum removed are not trusted either.
+    del record["provenance"]["batch"]["result_sha256"]
+    path.write_text(json.dumps(record))
+    check = TaskStore(out).check(tasks[0])
+    assert check.state == "corrupt" and "no checksum" in check.reason
 
 
 def test_a_result_fitted_to_other_data_is_out_of_date(data, reference):
     from bikeopt.batch import TaskStore
-    from bikeopt.batch.tasks import data_identity
 
     task = expand(load_problem_file(write_problem(reference["out"].parent / "tiny.py", data)),
                   figure=False)[0]
     store = TaskStore(reference["out"])
-    current = data_identity(task.problem.data)["fir_sha256"]
+    current = task.problem.data.prepare().dataset
     assert store.check(task, current).state == "done"
-    # A regenerated dataset (or another FIR step) has another fir.json.
+    # Another dataset content has another digest.
     check = store.check(task, "0" * 64)
     assert check.state == "changed" and "other data" in check.reason

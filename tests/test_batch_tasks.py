@@ -10,7 +10,9 @@ from bikeopt.batch.executors import Pool
 from bikeopt.batch.tasks import Task
 from bikeopt.cli.main import main
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation.problem import lateral, load_problem_file
+from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.model.riders import zero_delay
+from bikeopt.thesis.conditions import lateral_problem
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 
@@ -18,8 +20,9 @@ PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 def test_a_grid_expands_to_the_problem_files_problems_with_their_names_as_ids():
     pfile = load_problem_file(PROBLEMS / "vdrop_lateral.py")
     tasks = expand(pfile, changes={"seed": 7})
-    problems = [p.with_changes(seed=7) for p in pfile.problems()]  # ProblemFile's own expansion
+    problems = pfile.problems()  # ProblemFile's own expansion
     assert [t.problem for t in tasks] == problems
+    assert all(t.settings == pfile.settings.with_changes(seed=7) for t in tasks)
     assert len(tasks) == 12 and [t.index for t in tasks] == list(range(12))
     # Ids are the file names the sequential `bikeopt run` used (results stay resumable).
     assert [t.task_id for t in tasks] == [p.name.replace("/", "_") for p in problems]
@@ -36,10 +39,12 @@ def test_overrides_narrow_the_grid():
 
 def test_grid_points_with_the_same_problem_name_get_distinct_stable_ids(tmp_path):
     path = tmp_path / "seeds.py"
-    path.write_text("from bikeopt.estimation.problem import lateral\n"
-                    "GRID = {'seed': [0, 1, 2]}\n"
-                    "def problem(seed=0):\n"
-                    "    return lateral('zero-delay', 'haptics-on', 2.8, seed=seed)\n")
+    path.write_text("from bikeopt.model.riders import zero_delay\n"
+                    "from bikeopt.thesis.conditions import lateral_problem\n"
+                    "GRID = {'scale': [0.3, 0.4, 0.5]}\n"
+                    "def problem(scale=0.4):\n"
+                    "    return lateral_problem(zero_delay(), 'haptics-on', 2.8,\n"
+                    "                           description=f'scale {scale}')\n")
     first = [t.task_id for t in expand(load_problem_file(path))]
     again = [t.task_id for t in expand(load_problem_file(path))]
     assert first == again and len(set(first)) == 3
@@ -74,19 +79,21 @@ def test_an_unreachable_scheduler_is_an_input_error():
 
 
 def test_duplicate_task_ids_are_refused(tmp_path):
-    p = lateral("zero-delay", "haptics-on", 2.8)
+    p = lateral_problem(zero_delay(), "haptics-on", 2.8)
     with pytest.raises(BikeoptInputError, match="unique task ids"):
         run_batch([Task("a", 0, p), Task("a", 1, p.with_changes(speed=3.6))], tmp_path)
 
 
 def test_a_folder_another_batch_is_writing_to_is_refused(tmp_path):
     with TaskStore(tmp_path).lock(), pytest.raises(BikeoptInputError, match="--out"):
-        run_batch([Task("a", 0, lateral("zero-delay", "haptics-on", 2.8))], tmp_path)
+        run_batch([Task("a", 0, lateral_problem(zero_delay(), "haptics-on", 2.8))], tmp_path)
 
 
 def test_run_refuses_zero_starts(capsys):
-    assert main(["run", str(PROBLEMS / "vdrop_lateral.py"), "--starts", "0"]) == 2
-    assert "--starts = 0; expected at least 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", str(PROBLEMS / "vdrop_lateral.py"), "--starts", "0"])
+    assert exit_.value.code == 2
+    assert "argument --starts: '0' is not a whole number >= 1" in capsys.readouterr().err
 
 
 def test_temporaries_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):

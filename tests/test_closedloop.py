@@ -9,28 +9,19 @@ from bikeopt.loop.predictor import predict_literal
 from bikeopt.loop.reference import simulate_reference
 from bikeopt.model import bicycle, riders
 from bikeopt.model.plant import discrete_plant
+from bikeopt.thesis.published import lateral_gains, table_4_1
+
 
 # Thesis Tables 3.2-3.4, haptics on with T_delta feedback, [K_phidot, K_deltadot, K_phi,
 # K_delta, K_psi, K_Tdelta] per speed [m/s].
-TABLE_3_2 = {2.8: [-77.17, 2.26, -164.88, 32.75, -63.22, 3.51],
-             3.6: [-109.94, 8.22, -248.47, 50.78, -132.13, 4.52],
-             4.7: [-92.50, 4.81, -183.03, 22.57, -165.42, 3.42],
-             5.7: [-83.90, 5.83, -166.08, 14.85, -186.77, 3.24]}
-TABLE_3_3 = {2.8: [-68.53, 2.09, -146.29, 22.18, -40.34, 3.52],
-             3.6: [-51.02, 2.50, -120.51, 16.58, -43.06, 3.42],
-             4.7: [-51.78, 2.75, -136.22, 3.21, -64.43, 3.70],
-             5.7: [-38.58, 1.13, -120.59, 0.00, -60.65, 4.27]}
-TABLE_3_4 = {2.8: [-111.62, 1.80, -248.74, 45.60, -94.18, 4.66],
-             3.6: [-94.83, 3.33, -249.80, 58.12, -125.36, 4.24],
-             4.7: [-120.38, 0.24, -249.40, 29.49, -222.31, 5.75],
-             5.7: [-83.24, 0.65, -169.81, 8.29, -185.36, 4.49]}
-TABLE_3_4_OFF_3_6 = [-97.15, 9.68, -249.84, 50.23, -119.20, 7.57]
-# Thesis Table 4.1 means: [K_phidot, K_deltadot, K_phi, K_delta, K_Tdelta, K_int_deltadot,
-# K_int_delta] per speed.
-TABLE_4_1 = {2.68: [-55.10, 1.66, -89.90, 6.60, -0.99, 10.14, 25.89],
-             3.68: [-37.16, 3.81, -48.48, 8.82, -1.04, 9.54, 30.19],
-             4.49: [-29.57, 4.27, -43.72, 12.13, -1.02, 8.97, 39.82],
-             5.63: [-23.72, 5.67, -37.68, 13.40, -1.00, 7.79, 52.89]}
+def _table(number, condition="haptics-on"):
+    """Published gains in canonical order per speed (bikeopt.thesis, thesis Tables 3.2-3.4)."""
+    return {v: list(lateral_gains(number, condition, v).values()) for v in (2.8, 3.6, 4.7, 5.7)}
+
+
+TABLE_3_2, TABLE_3_3, TABLE_3_4 = _table("3.2"), _table("3.3"), _table("3.4")
+TABLE_3_4_OFF_3_6 = _table("3.4", "haptics-off")[3.6]
+TABLE_4_1 = {v: list(table_4_1(v).values()) for v in (2.68, 3.68, 4.49, 5.63)}
 ON, OFF = bicycle.steer_by_wire("on"), bicycle.steer_by_wire("off")
 
 

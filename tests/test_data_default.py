@@ -1,15 +1,16 @@
-"""Built-in datasets: generated once into a seed-checked cache, reused, regenerated when
-missing or corrupt, and resampled copies cached beside them."""
+"""Built-in datasets: generated once into a verified cache product, reused, rebuilt when
+damaged, and resampled copies cached as products of the source's content."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bikeopt.data import default_dataset
-from bikeopt.data.default import cache_root, cached_resampled, cached_synthetic
+from bikeopt.data import default_dataset, load_dataset
+from bikeopt.data.default import resampled_product, synthetic_product
 from bikeopt.data.population import STEERING_SPEEDS
 from bikeopt.data.synthetic import default_settings
+from bikeopt.runtime import cache_root
 
 TINY = default_settings("lateral", riders=2, duration=10.0, speeds=(4.7,),
                         conditions=("haptics-on",))
@@ -21,19 +22,19 @@ def _snapshot(path):
 
 
 def test_cache_generates_once_then_reuses(tmp_path, capsys):
-    first = cached_synthetic(TINY, cache=tmp_path, workers=1)
+    first = synthetic_product(TINY, cache=tmp_path, workers=1)
     assert "generating" in capsys.readouterr().err
-    assert first.path.parent == cache_root(tmp_path) and TINY.digest()[:16] in first.path.name
-    again = cached_synthetic(TINY, cache=tmp_path, workers=1)
-    assert capsys.readouterr().err == ""  # loaded, not regenerated
-    assert again.path == first.path and len(again) == len(first) == 2
-    assert not [p for p in first.path.parent.iterdir() if p.name.startswith(".")]
+    assert first.folder.parent == tmp_path / "products" / "synthetic"
+    again = synthetic_product(TINY, cache=tmp_path, workers=1)
+    assert capsys.readouterr().err == ""  # verified, not regenerated
+    assert again.folder == first.folder and len(load_dataset(again.folder)) == 2
+    assert not [p for p in first.folder.parent.iterdir() if p.name.startswith(".")]
 
 
 @pytest.mark.parametrize("damage", ["flip a byte", "delete a run", "delete the manifest",
-                                    "other settings in the manifest"])
-def test_damaged_cache_is_regenerated_identically(tmp_path, capsys, damage):
-    path = cached_synthetic(TINY, cache=tmp_path, workers=1).path
+                                    "edit the manifest", "add a file"])
+def test_damaged_cache_is_rebuilt_identically_with_a_message(tmp_path, capsys, damage):
+    path = synthetic_product(TINY, cache=tmp_path, workers=1).folder
     good = _snapshot(path)
     run = sorted((path / "runs").iterdir())[1]
     if damage == "flip a byte":
@@ -42,47 +43,49 @@ def test_damaged_cache_is_regenerated_identically(tmp_path, capsys, damage):
         run.write_bytes(bytes(data))
     elif damage == "delete a run":
         run.unlink()
-    elif damage == "delete the manifest":  # a generation killed before its last file
+    elif damage == "delete the manifest":
         (path / "manifest.json").unlink()
-    else:
+    elif damage == "edit the manifest":
         text = (path / "manifest.json").read_text()
-        (path / "manifest.json").write_text(text.replace(TINY.digest(), "0" * 64))
+        (path / "manifest.json").write_text(text.replace("rider01", "rider99"))
+    else:
+        (path / "runs" / "extra.npy").write_bytes(b"x")
     capsys.readouterr()
-    again = cached_synthetic(TINY, cache=tmp_path, workers=1)
-    assert "generating" in capsys.readouterr().err
-    assert _snapshot(again.path) == good  # same seed, same bytes
+    again = synthetic_product(TINY, cache=tmp_path, workers=1)
+    err = capsys.readouterr().err
+    assert "does not verify" in err and str(path) in err and "generating" in err
+    assert _snapshot(again.folder) == good  # same seed, same bytes
 
 
-def test_other_settings_get_their_own_cache_entry(tmp_path):
-    a = cached_synthetic(TINY, cache=tmp_path, workers=1, verbose=False)
-    b = cached_synthetic(default_settings("lateral", riders=2, duration=10.0, speeds=(4.7,),
-                                          conditions=("haptics-on",), seed=5),
-                         cache=tmp_path, workers=1, verbose=False)
-    assert a.path != b.path and a.truth["seed"] == 1 and b.truth["seed"] == 5
+def test_other_settings_get_their_own_product(tmp_path):
+    a = synthetic_product(TINY, cache=tmp_path, workers=1, verbose=False)
+    b = synthetic_product(default_settings("lateral", riders=2, duration=10.0, speeds=(4.7,),
+                                           conditions=("haptics-on",), seed=5),
+                          cache=tmp_path, workers=1, verbose=False)
+    assert a.folder != b.folder
+    assert load_dataset(a.folder).truth["seed"] == 1 and load_dataset(b.folder).truth["seed"] == 5
 
 
-def test_resampled_copy_is_cached_with_truth(tmp_path):
-    source = cached_synthetic(TINY, cache=tmp_path, workers=1, verbose=False)
-    low = cached_resampled(source, 200.0)
-    assert low.sample_rate == 200.0 and low.path.name == source.path.name + "-200Hz"
-    assert low.truth["seed"] == source.truth["seed"]
-    for r_low, r in zip(low.runs, source.runs, strict=True):
+def test_resampled_copy_is_a_product_of_the_source_content(tmp_path):
+    source = synthetic_product(TINY, cache=tmp_path, workers=1, verbose=False).folder
+    low_path = resampled_product(source, 200.0, cache=tmp_path).folder
+    low, full = load_dataset(low_path), load_dataset(source)
+    assert low.sample_rate == 200.0 and low.truth["seed"] == full.truth["seed"]
+    for r_low, r in zip(low.runs, full.runs, strict=True):
         assert np.array_equal(r_low.time, r.time[::5])
         truth = np.load(low.path / low.truth["signals"][r.run_id]["file"])
         assert np.array_equal(truth["time"], r_low.time)  # the 5 ms truth grid
-    before = _snapshot(low.path)
-    assert _snapshot(cached_resampled(source, 200.0).path) == before
+    before = _snapshot(low_path)
+    assert _snapshot(resampled_product(source, 200.0, cache=tmp_path).folder) == before
 
 
-def test_default_dataset_uses_bikeopt_cache(tmp_path, monkeypatch):
+def test_cache_root_follows_bikeopt_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("BIKEOPT_CACHE", str(tmp_path / "env"))
-    assert cache_root() == tmp_path / "env" / "datasets"
-    assert cache_root(tmp_path / "arg") == tmp_path / "arg" / "datasets"
+    assert cache_root() == tmp_path / "env"
 
 
 @pytest.mark.slow
-def test_default_steering_dataset(tmp_path, monkeypatch):
-    # (cache= rather than $BIKEOPT_CACHE, which would also move the compiled closed loops)
+def test_default_steering_dataset(tmp_path):
     d = default_dataset("steering", cache=tmp_path, verbose=False)
     # Thesis 4.1.1: 14 riders; Table 4.1 speeds; haptics on only.
     assert d.kind == "steering" and len(d.riders) == 14 and d.speeds == STEERING_SPEEDS
@@ -91,12 +94,3 @@ def test_default_steering_dataset(tmp_path, monkeypatch):
     assert all(r.duration == 60.0 for r in d)
     low = default_dataset("steering", sample_rate=200, cache=tmp_path, verbose=False)
     assert low.sample_rate == 200.0 and low.runs[0].n_samples == 12_000
-    # Once cached, the 200 Hz copy loads without touching the 1000 Hz data.
-    import bikeopt.data.default as default_module
-
-    def no_source(*args, **kwargs):
-        raise AssertionError("the 1000 Hz dataset was loaded")
-
-    monkeypatch.setattr(default_module, "cached_synthetic", no_source)
-    again = default_dataset("steering", sample_rate=200, cache=tmp_path, verbose=False)
-    assert again.path == low.path and len(again) == 56

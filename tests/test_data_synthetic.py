@@ -10,13 +10,13 @@ import pytest
 
 from bikeopt.cli.main import main
 from bikeopt.data import load_dataset, truth_gains, truth_signals
-from bikeopt.data.population import LATERAL_GAINS, STEERING_GAINS, TABLE_3_4, TABLE_4_1
 from bikeopt.data.pulses import find_pulses, pulse_train
 from bikeopt.data.synthetic import SENSOR_STD, default_settings, split_riders, synthesize
 from bikeopt.errors import BikeoptInputError
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model import bicycle, riders
 from bikeopt.model.plant import continuous_plant, discrete_plant
+from bikeopt.thesis.published import LATERAL_GAINS, lateral_gains, table_4_1
 
 SMALL = dict(riders=2, duration=12.0, speeds=(2.8, 5.7))
 
@@ -199,12 +199,12 @@ def test_zero_spread_riders_have_the_published_gains(tmp_path):
                                                    spread=0.0), tmp_path / "lat"))
     for run in lat.runs:  # thesis Table 3.4, VDROP, with T_delta feedback
         gains = lat.truth["runs"][run.run_id]["gains"]
-        assert [gains[g] for g in LATERAL_GAINS] == list(TABLE_3_4[run.condition][run.speed])
+        assert gains == lateral_gains("3.4", run.condition, run.speed)
     st = load_dataset(synthesize(default_settings("steering", riders=1, duration=10.0,
                                                   spread=0.0), tmp_path / "st"))
     for run in st.runs:  # thesis Table 4.1 means
         gains = st.truth["runs"][run.run_id]["gains"]
-        assert [gains[g] for g in STEERING_GAINS] == [m for m, _ in TABLE_4_1[run.speed]]
+        assert gains == table_4_1(run.speed)
 
 
 @pytest.mark.parametrize("which", ["lateral", "steering"])

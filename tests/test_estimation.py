@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from bikeopt.estimation.cost import LATERAL_COST, CostTerm, FitRun, GrayBoxCost
-from bikeopt.estimation.fit import fit
-from bikeopt.estimation.problem import effort_free, lateral
+from bikeopt.estimation import FitSettings, GivenRuns, fit
+from bikeopt.estimation.cost import CostTerm, FitRun, GrayBoxCost, without_effort
 from bikeopt.estimation.result import FitResult
 from bikeopt.estimation.uncertainty import covariances, monte_carlo
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model import bicycle, riders
+from bikeopt.thesis.conditions import LATERAL_COST, STEERING_COST, lateral_problem
 
 # Thesis Table 3.4, haptics on with T_delta feedback.
 TABLE_3_4 = {2.8: [-111.62, 1.80, -248.74, 45.60, -94.18, 4.66],
@@ -32,7 +32,7 @@ def synthetic_cost(loop, truth, seconds=30.0, terms=None, noise=None):
     targets = {c: sim[c].copy() for c in ("delta", "psi", "phi")}
     for c, f in (noise or {}).items():
         targets[c] = targets[c] + f(targets[c].shape)
-    terms = terms or effort_free(LATERAL_COST)
+    terms = terms or without_effort(LATERAL_COST)
     return GrayBoxCost(loop, [FitRun("synthetic", w, targets)], terms, loop.rider.free_gains)
 
 
@@ -41,11 +41,12 @@ def synthetic_cost(loop, truth, seconds=30.0, terms=None, noise=None):
 def test_vdrop_gains_recovered_from_noise_free_data(speed):
     # Acceptance of the gray-box issue: effort weight 0, gains to 1e-4 relative, >= 80 % of 16
     # starts at that optimum. Ground truth: Table 3.4's gains.
-    problem = lateral("vdrop", "haptics-on", speed, cost=effort_free(LATERAL_COST), starts=16,
-                      seed=1)
+    problem = lateral_problem(riders.vdrop(), "haptics-on", speed,
+                              cost=without_effort(LATERAL_COST))
     truth = np.array(TABLE_3_4[speed])
     cost = synthetic_cost(problem.loop(), truth)
-    result = fit(problem, cost=cost)
+    problem = problem.with_changes(data=GivenRuns(cost.runs, "noise-free simulation"))
+    result = fit(problem, FitSettings(starts=16, seed=1))
     est = np.array([result.estimates[g] for g in cost.free])
     np.testing.assert_allclose(est, truth, rtol=1e-4)
     good = [s for s in result.starts if s["status"] == "converged"
@@ -113,14 +114,21 @@ def test_asymptotic_std_predicts_monte_carlo_spread():
 
 
 def test_result_round_trips_through_json(tmp_path):
-    problem = lateral("zero-delay", "haptics-on", 3.6, cost=effort_free(LATERAL_COST), starts=2)
+    problem = lateral_problem(riders.zero_delay(), "haptics-on", 3.6,
+                              cost=without_effort(LATERAL_COST))
     truth = np.array([-109.94, 8.22, -248.47, 50.78, -132.13, 4.52])
     cost = synthetic_cost(problem.loop(), truth, seconds=10.0)
-    result = fit(problem, cost=cost, provenance={"problem_file": "inline"})
+    problem = problem.with_changes(data=GivenRuns(cost.runs, "noise-free simulation"))
+    result = fit(problem, FitSettings(starts=2), provenance={"problem_file": "inline"})
     path = result.save(tmp_path / "fit.json")
     again = FitResult.load(path)
     assert again.estimates == pytest.approx(result.estimates)
-    assert again.problem["name"] == "zero-delay/haptics-on/3.6"
+    # The typed problem comes back (its in-memory runs as a digest).
+    assert again.problem.name == "zero-delay/haptics-on/3.6"
+    assert again.problem.rider == problem.rider and again.problem.plant == problem.plant
+    assert again.problem.cost == problem.cost and again.settings == FitSettings(starts=2)
+    assert again.problem.to_dict()["data"]["digest"] == problem.data.digest
+    assert again.estimator == "oe-measured"
     assert again.provenance["versions"]["casadi"]
     assert again.provenance["seed"] == 0
     assert len(again.starts) == 2
@@ -130,8 +138,6 @@ def test_result_round_trips_through_json(tmp_path):
 def test_cost_hessian_equals_second_order_sensitivities(case):
     # Two formulations of the exact Hessian: injections + adjoint (used by the fits) against
     # second-order forward sensitivities of the outputs.
-    from bikeopt.estimation.cost import STEERING_COST
-
     if case == "cocontraction":
         loop = ClosedLoop(bicycle.steering_perturbation(), 3.68, riders.cocontraction())
         truth = np.array([-37.16, 3.81, -48.48, 8.82, -1.04, 9.54, 30.19])  # Table 4.1

@@ -205,17 +205,19 @@ def test_bad_settings_are_named(field, value):
 
 
 PROBLEM_FILE = '''
-from bikeopt.estimation.problem import lateral
+from bikeopt.model.riders import vdrop
+from bikeopt.thesis.conditions import lateral_problem
 
-def problem(speed=2.8, starts=16, seed=0):
-    return lateral("vdrop", "haptics-on", speed, starts=starts, seed=seed)
+def problem(speed=2.8):
+    return lateral_problem(vdrop(), "haptics-on", speed)
 '''
 
 NO_SPEED_FILE = '''
-from bikeopt.estimation.problem import lateral
+from bikeopt.model.riders import vdrop
+from bikeopt.thesis.conditions import lateral_problem
 
-def problem(starts=16, seed=0):
-    return lateral("vdrop", "haptics-on", 2.8, starts=starts, seed=seed)
+def problem():
+    return lateral_problem(vdrop(), "haptics-on", 2.8)
 '''
 
 
@@ -224,8 +226,10 @@ def test_compare_rejects_zero_starts(tmp_path, capsys):
 
     path = tmp_path / "p.py"
     path.write_text(PROBLEM_FILE)
-    assert main(["compare", str(path), "--starts", "0"]) == 2
-    assert "--starts = 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main(["compare", str(path), "--starts", "0"])
+    assert exit_.value.code == 2
+    assert "argument --starts: '0' is not a whole number >= 1" in capsys.readouterr().err
 
 
 def test_compare_rejects_a_keyword_the_problem_lacks(tmp_path, capsys):
@@ -234,7 +238,7 @@ def test_compare_rejects_a_keyword_the_problem_lacks(tmp_path, capsys):
     path = tmp_path / "p.py"
     path.write_text(NO_SPEED_FILE)
     assert main(["compare", str(path), "--speed", "3.6"]) == 2
-    assert "accepting ['speed']" in capsys.readouterr().err
+    assert "--speed = 3.6; expected an option of this problem file" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -244,10 +248,10 @@ def test_compare_ipopt_no_worse_than_baseline_on_vdrop_2_8():
     from pathlib import Path
 
     from bikeopt.cli.compare import compare
-    from bikeopt.estimation.problem import load_problem
+    from bikeopt.estimation import FitSettings, load_problem
 
     path = Path(__file__).resolve().parents[1] / "problems" / "vdrop_lateral.py"
-    problem = load_problem(path, speed=2.8).with_changes(starts=4)
-    ipopt, baseline, evals = compare(problem)
+    problem = load_problem(path, speed=2.8)
+    ipopt, baseline, evals = compare(problem, FitSettings(starts=4))
     assert ipopt.cost <= baseline.cost * (1 + 1e-6)
     assert evals["hessian"] > 0 and baseline.evaluations["total"] > 0

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from bikeopt.estimation import multistart
-from bikeopt.estimation.cost import LATERAL_COST, FitRun, GrayBoxCost
+from bikeopt.estimation.cost import FitRun, GrayBoxCost, without_effort
 from bikeopt.estimation.ipopt import Objective, solve
-from bikeopt.estimation.problem import effort_free, lateral
+from bikeopt.model.riders import vdrop
+from bikeopt.thesis.conditions import LATERAL_COST, lateral_problem
 
 # Thesis Table 3.4, haptics on with T_delta feedback, 2.8 m/s.
 VDROP_2_8 = np.array([-111.62, 1.80, -248.74, 45.60, -94.18, 4.66])
@@ -19,11 +20,11 @@ def pulls(seconds, dt=0.005, every=4.0, amplitude=100.0, duration=0.2):
 
 def own_output_cost(condition, seconds=20.0):
     """VDROP cost at 2.8 m/s whose data are the loop's own outputs at Table 3.4's gains."""
-    loop = lateral("vdrop", condition, 2.8).loop()
+    loop = lateral_problem(vdrop(), condition, 2.8).loop()
     w = pulls(seconds)
     sim = loop.simulate(w, VDROP_2_8)
     targets = {c: sim[c].copy() for c in ("delta", "psi")}
-    return GrayBoxCost(loop, [FitRun("own", w, targets)], effort_free(LATERAL_COST),
+    return GrayBoxCost(loop, [FitRun("own", w, targets)], without_effort(LATERAL_COST),
                        loop.rider.free_gains)
 
 

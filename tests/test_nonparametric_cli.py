@@ -9,7 +9,7 @@ from bikeopt import __version__
 from bikeopt.cli.main import main
 from bikeopt.data import load_dataset, synthetic
 from bikeopt.data.resample import resample
-from bikeopt.nonparametric.results import load_nonparametric
+from bikeopt.nonparametric.store import FirResults
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_fir_nonparametric_outputs_are_the_stored_median_irfs_convolved_with_w(f
                                                                               dataset_dir):
     summary = json.loads((fir_out / "fir.json").read_text())
     dataset = load_dataset(dataset_dir)
-    rate, time, outputs = load_nonparametric(fir_out)
+    rate, time, outputs = FirResults.open(fir_out).nonparametric()
     assert rate == 200.0 and time[1] - time[0] == pytest.approx(0.005)
     with np.load(fir_out / "irfs.npz") as irfs:
         for group in summary["groups"]:

@@ -11,7 +11,7 @@ ground-truth states plus the generator's white sensor noise) and once to the con
 every gain must agree within 5 % of the ground-truth-state fit, and a gain at a bound in both
 fits must sit at the same bound.
 
-Each rider is fitted to its own IRFs (``DataSpec(rider=...)``, the individual fits of chapter 4)
+Each rider is fitted to its own IRFs (``NonparametricOutputs(rider=...)``, as chapter 4 does)
 rather than to the median rider: the median rider is chosen from the IRFs, so the two datasets
 could pick different riders and the comparison would not be of like with like.
 
@@ -27,11 +27,10 @@ from dataclasses import replace
 import pytest
 
 from bikeopt.data import load_dataset, synthetic, write_dataset
-from bikeopt.estimation.experiment import DataSpec
-from bikeopt.estimation.fit import fit
-from bikeopt.estimation.problem import lateral
+from bikeopt.estimation import FitSettings, NonparametricOutputs, fit
 from bikeopt.model import riders
 from bikeopt.sensors import pipeline, synthdir
+from bikeopt.thesis.conditions import lateral_problem
 
 SPEEDS = (2.8, 5.7)
 RIDERS = 2
@@ -41,12 +40,12 @@ RELATIVE = 0.05
 
 
 def _problem(dataset, rider, speed):
-    return lateral("vdrop", "haptics-on", speed, starts=4, seed=0,
-                   data=DataSpec(dataset=str(dataset), rider=rider))
+    return lateral_problem(riders.vdrop(), "haptics-on", speed,
+                           data=NonparametricOutputs(dataset=str(dataset), rider=rider))
 
 
 def _fit(dataset, rider, speed):
-    result = fit(_problem(dataset, rider, speed))
+    result = fit(_problem(dataset, rider, speed), FitSettings(starts=4, seed=0))
     if result.n_converged == 0:
         # pytest.fail, not assert: the expected failure below is the criterion's AssertionError
         pytest.fail(f"no converged start for {rider} at {speed:g} m/s on {dataset}")
@@ -79,8 +78,7 @@ def chain(tmp_path_factory):
     """Original dataset, converted dataset, and the fits to the original (per speed, rider)."""
     root = tmp_path_factory.mktemp("end_to_end")
     with pytest.MonkeyPatch.context() as mp:
-        # The FIR step is cached under $BIKEOPT_CACHE (keyed by folder name and manifest):
-        # keep it inside this module's folder.
+        # The FIR products go to $BIKEOPT_CACHE: keep them inside this module's folder.
         mp.setenv("BIKEOPT_CACHE", str(root / "cache"))
         settings = synthetic.default_settings("lateral", riders=RIDERS, seed=SEED,
                                               speeds=SPEEDS, conditions=("haptics-on",),

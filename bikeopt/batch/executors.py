@@ -1,37 +1,25 @@
 """Where the tasks of a batch run: local worker processes or a dask.distributed cluster.
 
-- Local (default): a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
-  (default: every core), started with ``spawn`` (a clean interpreter: forking a parent that
-  holds threads and CasADi state is unsafe).
+- Local (default): :class:`bikeopt.parallel.ProcessPool` of ``workers`` processes (default:
+  every core): spawned, one BLAS thread each, and gone within a second of their parent's death.
 - ``scheduler="ADDRESS"``: the same tasks go to a running dask.distributed scheduler through
   ``Client(address).get_executor()``; the workers must have bikeopt installed and see the data.
 - ``scheduler="local"``: a :class:`distributed.LocalCluster` of ``workers`` single-threaded
   worker processes is started for the batch and closed afterwards.
 
 Processes, never threads: IPOPT with MUMPS is not thread-safe (casadi#3456). Every worker runs
-with one BLAS thread (``OPENBLAS_NUM_THREADS=1`` and friends; Dask's nanny sets the same), so a
-fit's numbers are the same in any executor and for any number of workers.
+with one BLAS thread (Dask's nanny sets the same), so a fit's numbers are the same in any
+executor and for any number of workers.
 """
 
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 from bikeopt.errors import BikeoptInputError
-
-BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def available_cores() -> int:
-    """Cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
+from bikeopt.parallel import ProcessPool
+from bikeopt.runtime import available_cores
 
 
 @dataclass(frozen=True)
@@ -88,8 +76,7 @@ class Pool:
         spec = self.spec
         if spec.scheduler is None:
             n = spec.workers or available_cores()
-            self._executor = ProcessPoolExecutor(
-                max_workers=n, mp_context=multiprocessing.get_context("spawn"))
+            self._executor = ProcessPool(n)
             self.description = f"{n} local process{'es' if n > 1 else ''}"
             self._local_workers = n
             return self
@@ -135,11 +122,9 @@ class Pool:
         """Shut down; ``abort`` (an exception or Ctrl-C) also stops running local fits."""
         if self._executor is not None:
             if abort and self._client is None:
-                # ProcessPoolExecutor has no public way to stop running work before 3.14.
-                for process in list(getattr(self._executor, "_processes", {}).values()):
-                    process.terminate()
-            if self._client is None:
-                self._executor.shutdown(wait=not abort, cancel_futures=True)
+                self._executor.terminate()
+            elif self._client is None:
+                self._executor.shutdown(wait=True, cancel_futures=True)
             else:
                 self._executor.shutdown(wait=False)  # ClientExecutor: pending work cancelled
         if self._client is not None:
@@ -150,28 +135,12 @@ class Pool:
 
 
 @contextlib.contextmanager
-def _single_blas_thread():
-    """Spawned workers inherit one BLAS thread (the parent's own BLAS is already running)."""
-    saved = {k: os.environ.get(k) for k in BLAS_THREADS}
-    os.environ.update({k: "1" for k in BLAS_THREADS})
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-@contextlib.contextmanager
 def open_pool(spec: ExecutorSpec):
     """Start the executor of ``spec`` for the duration of a ``with`` block."""
-    with _single_blas_thread():
-        pool = Pool(spec).start()
-        try:
-            yield pool
-        except BaseException:
-            pool.close(abort=True)
-            raise
-        pool.close()
+    pool = Pool(spec).start()
+    try:
+        yield pool
+    except BaseException:
+        pool.close(abort=True)
+        raise
+    pool.close()

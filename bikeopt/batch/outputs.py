@@ -5,6 +5,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bikeopt.estimation.tables import write_tables
+from bikeopt.plots import save
+from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
+
 
 def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Path]:
     """Tables like Tables 3.2-3.4 / 4.1 per rider model, gains against speed, VAF box plots.
@@ -25,17 +29,13 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
     -------
     list of Path
     """
-    from bikeopt.estimation.tables import write_tables
-
     out = Path(out)
     paths = []
-    for model in sorted({r.problem["model"] for r in results}):
-        group = [r for r in results if r.problem["model"] == model]
+    for model in sorted({r.problem.model for r in results}):
+        group = [r for r in results if r.problem.model == model]
         paths += write_tables(group, out / f"table_{model.replace('-', '_')}")
         group = [r for r in group if r.succeeded]  # a fit without estimates has nothing to plot
         if figures and group:
-            from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
-
             paths += _figure(lambda g=group, m=model: gains_vs_speed(g, f"{m}: gains against "
                                                                      "speed"),
                              out / "figures" / f"gains_vs_speed_{model}.png", log)
@@ -47,8 +47,6 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
 
 def _figure(draw, path: Path, log) -> list[Path]:
     """Draw and save one summary figure; a broken figure is reported, the fits are kept."""
-    from bikeopt.plots import save
-
     try:
         return [save(draw(), path)]
     except Exception as exc:  # figures come last: never lose a finished batch to one
@@ -62,6 +60,6 @@ def fit_lines(results) -> list[str]:
     lines = []
     for r in results:
         est = ", ".join(f"{k}={v:.4g}" for k, v in r.estimates.items())
-        lines.append(f"  {r.problem['name']}: V_N={r.cost:.4g}, {r.n_at_best}/{len(r.starts)} "
+        lines.append(f"  {r.problem.name}: V_N={r.cost:.4g}, {r.n_at_best}/{len(r.starts)} "
                      f"starts at best; {est}")
     return lines

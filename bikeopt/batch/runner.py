@@ -18,13 +18,17 @@ import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+from tqdm import tqdm
 
 from bikeopt.batch.executors import ExecutorSpec, open_pool
 from bikeopt.batch.store import TaskStore, durable_write
-from bikeopt.batch.tasks import Outcome, data_identity, execute
+from bikeopt.batch.tasks import Outcome, execute
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.experiment import Experiment
+from bikeopt.estimation.result import FitResult
 
 CRASHES_ALLOWED = 1
 """Worker deaths a task may be present at before it is recorded as failed."""
@@ -104,25 +108,32 @@ def _stores(tasks, out) -> list:
     return [stores[t.source] for t in tasks]
 
 
-def prepare_data(tasks) -> dict:
-    """Compute each distinct dataset's non-parametric outputs once, before the workers start.
+def prepare_data(tasks) -> list:
+    """Prepare each distinct experiment's data once, before the workers start.
 
-    Otherwise every worker that first needs an uncached dataset would run the whole FIR step
-    itself, at the same time as the others.
+    Locating a dataset, digesting its content and obtaining its FIR results happen here, in
+    the parent, so that no two workers compute the same FIR step at once and every worker reads
+    only the small files its fit needs.
+
+    Parameters
+    ----------
+    tasks : sequence of Task
 
     Returns
     -------
-    dict
-        ``(dataset, fir) -> hash`` of the data (see :func:`bikeopt.batch.tasks.data_identity`).
+    list of Task
+        The tasks with their :attr:`Task.products` set (in-memory data: unchanged).
     """
-    from bikeopt.estimation import experiment as fitdata
-
-    keys = {}
-    for spec in sorted({t.problem.data for t in tasks}, key=repr):
-        keys.setdefault((spec.dataset, spec.fir), data_identity(spec)["fir_sha256"])
-    # The parent does not fit: it need not hold the datasets while the workers do.
-    fitdata.cached_dataset.cache_clear()
-    return keys
+    prepared = {}
+    out = []
+    for t in tasks:
+        data = t.problem.data
+        if isinstance(data, Experiment):
+            if data not in prepared:
+                prepared[data] = data.prepare()
+            t = replace(t, products=prepared[data])
+        out.append(t)
+    return out
 
 
 def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False,
@@ -145,20 +156,18 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
     log : file
         Where reports of corrupt files and the progress bar go.
     prepare : bool
-        Compute the data's non-parametric outputs in this process first and refit stored
-        results of other data (local executors only: remote workers have their own caches).
+        Prepare the data in this process first (dataset digests, FIR results) and refit stored
+        results of other data (local executors only: remote workers prepare their own).
 
     Returns
     -------
     BatchSummary
     """
-    from tqdm import tqdm
-
-    from bikeopt.estimation.result import FitResult
-
     spec = spec or ExecutorSpec()
     tasks = list(tasks)
     store_list = _stores(tasks, out)
+    if prepare and spec.local_machine:
+        tasks = prepare_data(tasks)
     unique = list({id(s): s for s in store_list}.values())
     # Ids are file names: unique within a folder; qualified by the folder when there are many.
     labels = [t.task_id if len(unique) == 1 else f"{s.out.name}/{t.task_id}"
@@ -173,8 +182,7 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
         for store in unique:
             locks.enter_context(store.lock())
             store.clean_temporaries()
-        data_keys = prepare_data(tasks) if prepare and spec.local_machine else {}
-        results, todo, redone = _resumable(tasks, stores, label, data_keys, resume, log)
+        results, todo, redone = _resumable(tasks, stores, label, resume, log)
         resumed = len(results)
         failed = {}
         if todo:
@@ -218,15 +226,14 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
     return summary
 
 
-def _resumable(tasks, stores, label, data_keys, resume, log):
+def _resumable(tasks, stores, label, resume, log):
     """Stored results to keep and tasks to run: ``(results by label, todo, redone)``."""
     results, todo, redone = {}, [], []
     for t in tasks:
         if not resume:
             todo.append(t)
             continue
-        check = stores[id(t)].check(t, data_keys.get((t.problem.data.dataset,
-                                                      t.problem.data.fir)))
+        check = stores[id(t)].check(t, t.products.dataset if t.products else None)
         if check.state == "done":
             results[label[id(t)]] = check.result
             continue

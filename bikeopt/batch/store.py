@@ -24,10 +24,14 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from bikeopt import __version__
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.result import FitResult, clean
+from bikeopt.io import atomic_write_bytes
 
 TIMING_KEYS = ("wall_seconds",)
 """Diagnostics that depend on the machine, left out of the checksum."""
@@ -35,21 +39,7 @@ TIMING_KEYS = ("wall_seconds",)
 
 def durable_write(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically and durably (temporary file, fsync, rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    # The rename itself survives a power loss only once the folder is synced.
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    return path
+    return atomic_write_bytes(path, data, durable=True)
 
 
 def _canonical(obj) -> bytes:
@@ -58,9 +48,7 @@ def _canonical(obj) -> bytes:
 
 def normalized(obj):
     """``obj`` as it reads back from JSON (tuples become lists, NaN and infinities None)."""
-    from bikeopt.estimation.result import _clean
-
-    return json.loads(json.dumps(_clean(obj)))
+    return json.loads(json.dumps(clean(obj)))
 
 
 def result_digest(result: dict) -> str:
@@ -120,15 +108,20 @@ class TaskStore:
     def figure_path(self, task_id: str) -> Path:
         return self.figures / f"fit_{task_id}.png"
 
-    def check(self, task, data_sha256: str | None = None) -> Check:
+    def check(self, task, dataset_digest: str | None = None) -> Check:
         """Whether ``task`` has a valid stored result (see :class:`Check`).
 
-        ``data_sha256``: the current hash of the task's data (see
-        :func:`bikeopt.batch.tasks.data_identity`); a result fitted to other data is
-        ``changed``.
-        """
-        from bikeopt.estimation.result import FitResult
+        Parameters
+        ----------
+        task : Task
+        dataset_digest : str, optional
+            The current content digest of the task's dataset; a result fitted to other data is
+            ``changed``.
 
+        Returns
+        -------
+        Check
+        """
         path = self.result_path(task.task_id)
         if not path.is_file():
             return Check("missing")
@@ -142,13 +135,19 @@ class TaskStore:
         stored = (raw.get("provenance") or {}).get("batch", {}).get("result_sha256")
         if stored is not None and stored != result_digest(raw):
             return Check("corrupt", "its content does not match its checksum")
+        if stored is None:
+            return Check("corrupt", "it has no checksum (edited, or not written by a batch)")
         if raw.get("problem") != normalized(task.problem.to_dict()):
-            return Check("changed", "it holds a fit of different problem settings")
-        seen = ((raw.get("provenance") or {}).get("data") or {}).get("fir_sha256")
-        if data_sha256 is not None and seen is not None and seen != data_sha256:
-            return Check("changed", "it was fitted to other data (the dataset or its "
-                         "non-parametric outputs changed since)")
-        return Check("done", "" if stored else "written without a checksum", result)
+            return Check("changed", "it holds a fit of a different problem")
+        if raw.get("settings") != normalized(task.settings.to_dict()):
+            return Check("changed", "it was fitted with different settings")
+        seen = ((raw.get("provenance") or {}).get("data") or {}).get("dataset_digest")
+        if dataset_digest is not None and seen != dataset_digest:
+            return Check("changed", "it was fitted to other data (the dataset's content "
+                         "changed since)")
+        if raw.get("provenance", {}).get("versions", {}).get("bikeopt") != __version__:
+            return Check("changed", "it was fitted by another bikeopt version")
+        return Check("done", "", result)
 
     def save_result(self, task, result: dict, outcome=None) -> Path:
         """Persist a finished task (its checksum and batch provenance added)."""
@@ -183,8 +182,8 @@ class TaskStore:
         removed = []
         for folder in (self.fits, self.figures):
             for tmp in folder.glob(".*.tmp*") if folder.is_dir() else ():
-                pid = tmp.name.rsplit(".tmp", 1)[-1]
-                if pid.isdigit() and _alive(int(pid)):
+                pid = re.match(r"\d+", tmp.name.rsplit(".tmp", 1)[-1])
+                if pid and _alive(int(pid.group())):
                     continue
                 with contextlib.suppress(FileNotFoundError):
                     tmp.unlink()

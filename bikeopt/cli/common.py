@@ -26,3 +26,31 @@ def speed_range(text: str) -> tuple[float, float, float]:
     if not step > 0 or not stop > start:
         raise argparse.ArgumentTypeError(f"{text!r}: need START < STOP and STEP > 0")
     return start, stop, step
+
+
+def names(text: str) -> tuple[str, ...]:
+    """Comma-separated names, e.g. ``delta,phi``."""
+    parts = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not parts:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of names")
+    return parts
+
+
+def _integer(text: str, low: int, what: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+    if value < low:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """A whole number >= 1."""
+    return _integer(text, 1, "a whole number >= 1")
+
+
+def non_negative_int(text: str) -> int:
+    """A whole number >= 0 (seeds)."""
+    return _integer(text, 0, "a whole number >= 0")

@@ -10,8 +10,15 @@ from __future__ import annotations
 import json
 import math
 
+from bikeopt.cli.common import non_negative_int, positive_int
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.baseline import fit_baseline
+from bikeopt.estimation.fit import fit
+from bikeopt.estimation.problemfile import load_problem_file
+
 
 def register(sub) -> None:
+    """Add the ``compare`` subcommand to ``sub``."""
     p = sub.add_parser("compare", help="IPOPT multistart vs the thesis's GA-gradient route",
                        description="Fit one problem by IPOPT multistart (exact derivatives) and "
                        "by the GA-gradient baseline of thesis 3.2.3, and print final cost, "
@@ -19,43 +26,47 @@ def register(sub) -> None:
     p.add_argument("problem", metavar="PROBLEM.py")
     p.add_argument("--speed", type=float, help="speed [m/s] (default: the problem's first)")
     p.add_argument("--condition", help="model condition (default: the problem's first)")
-    p.add_argument("--seed", type=int, help="seed of both routes (default: the problem's)")
-    p.add_argument("--starts", type=int, help="IPOPT starts (default: the problem's)")
+    p.add_argument("--seed", type=non_negative_int,
+                   help="seed of both routes (default: the file's SETTINGS)")
+    p.add_argument("--starts", type=positive_int, help="IPOPT starts (default: the file's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.set_defaults(func=run)
 
 
 def _problem(args):
-    from bikeopt.errors import BikeoptInputError
-    from bikeopt.estimation.problem import load_problem
-
+    """The problem and settings chosen on the command line."""
+    pfile = load_problem_file(args.problem)
     overrides = {k: v for k, v in (("speed", args.speed), ("condition", args.condition))
                  if v is not None}
-    try:
-        problem = load_problem(args.problem, **overrides)
-    except TypeError as exc:  # the file's factory lacks that keyword
-        raise BikeoptInputError("PROBLEM", args.problem,
-                                f"a problem(**kw) accepting {sorted(overrides)} ({exc})"
-                                ) from None
-    if args.starts is not None and args.starts < 1:
-        raise BikeoptInputError("--starts", args.starts, "at least 1")
+    for key in overrides:
+        if key not in pfile.keywords:
+            raise BikeoptInputError(f"--{key}", overrides[key], f"an option of this problem "
+                                    f"file (problem() takes {list(pfile.keywords)})",
+                                    str(pfile.path))
+    problem = pfile.make(pfile.points(**overrides)[0])
     changes = {k: v for k, v in (("starts", args.starts), ("seed", args.seed)) if v is not None}
-    return problem.with_changes(**changes)
+    return problem, pfile.settings.with_changes(**changes)
 
 
-def compare(problem):
+def compare(problem, settings):
     """Run both routes on ``problem``; returns ``(ipopt FitResult, BaselineResult, evals)``.
 
     ``evals`` holds the IPOPT route's own value, gradient and Hessian evaluations.
-    """
-    from bikeopt.estimation.baseline import fit_baseline
-    from bikeopt.estimation.fit import fit
 
+    Parameters
+    ----------
+    problem : IdentificationProblem
+    settings : FitSettings
+
+    Returns
+    -------
+    tuple
+    """
     cost, info = problem.build()
     before = dict(cost.evaluations)
-    ipopt = fit(problem, cost=cost)
+    ipopt = fit(problem, settings, cost=cost)
     evals = {k: cost.evaluations[k] - before[k] for k in before}
-    baseline = fit_baseline(cost, seed=problem.seed)
+    baseline = fit_baseline(cost, seed=settings.seed)
     return ipopt, baseline, evals
 
 
@@ -63,7 +74,7 @@ def _num(v, fmt="{:.6g}"):
     return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
 
 
-def table(problem, ipopt, baseline, evals) -> str:
+def table(problem, settings, ipopt, baseline, evals) -> str:
     """The side-by-side table as text."""
     rows = [("final cost V_N", _num(ipopt.cost, "{:.10g}"), _num(baseline.cost, "{:.10g}"))]
     for g in baseline.free:
@@ -86,7 +97,7 @@ def table(problem, ipopt, baseline, evals) -> str:
     ]
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows + [("", "IPOPT multistart", "")])
-    lines = [f"{problem.name}: seed {problem.seed}, {problem.starts} IPOPT starts",
+    lines = [f"{problem.name}: seed {settings.seed}, {settings.starts} IPOPT starts",
              f"{'':<{w0}}  {'IPOPT multistart':<{w1}}  GA-gradient (thesis)"]
     lines += [f"{a:<{w0}}  {b:<{w1}}  {c}" for a, b, c in rows]
     if math.isfinite(ipopt.cost) and math.isfinite(baseline.cost):
@@ -96,17 +107,17 @@ def table(problem, ipopt, baseline, evals) -> str:
 
 
 def run(args) -> int:
-    problem = _problem(args)
-    ipopt, baseline, evals = compare(problem)
+    problem, settings = _problem(args)
+    ipopt, baseline, evals = compare(problem, settings)
     if args.json:
-        print(json.dumps({"problem": problem.name, "seed": problem.seed,
+        print(json.dumps({"problem": problem.name, "seed": settings.seed,
                           "ipopt": {"cost": ipopt.cost, "estimates": ipopt.estimates,
                                     "cv_thesis": ipopt.cv_thesis, "at_bound": ipopt.at_bound,
                                     "wall_seconds": ipopt.diagnostics.get("wall_seconds"),
                                     "evaluations": evals, "n_at_best": ipopt.n_at_best},
                           "baseline": baseline.to_dict()}, default=_json_default))
     else:
-        print(table(problem, ipopt, baseline, evals))
+        print(table(problem, settings, ipopt, baseline, evals))
     return 0
 
 

@@ -7,21 +7,16 @@ printed here as a one-line error with exit status 2.
 
 from __future__ import annotations
 
-import os
+from bikeopt.runtime import single_blas_thread
 
-# One BLAS thread: bikeopt's arrays are long vectors where threaded BLAS only adds overhead
-# (a 12,000-sample dot product took 11 ms instead of 2 us on a loaded 2-core machine), and
-# batches parallelize over processes instead. Set before NumPy is imported.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("MKL_NUM_THREADS", "1")
+single_blas_thread()  # before NumPy is imported (bikeopt.runtime says why)
 
 import argparse  # noqa: E402
-import importlib
-import sys
+import importlib  # noqa: E402
+import sys  # noqa: E402
 
-from bikeopt import __version__
-from bikeopt.errors import BikeoptError
+from bikeopt import __version__  # noqa: E402
+from bikeopt.errors import BikeoptError  # noqa: E402
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
                "compare", "reproduce")

@@ -4,19 +4,25 @@ from __future__ import annotations
 
 import sys
 
+from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.cli.common import positive_int
+from bikeopt.runtime import available_cores
+from bikeopt.thesis import reproduction as report
+
 
 def register(sub) -> None:
+    """Add the ``reproduce`` subcommand to ``sub``."""
     p = sub.add_parser("reproduce", help="reproduce the thesis's tables into results/",
                        description="Fit the thesis's problem files (Tables 3.2, 3.3, 3.4, D.1, "
                        "4.1) as one resumable batch, evaluate Table 3.1 on the validation "
                        "subset, and write a Markdown report beside the thesis's numbers.")
-    p.add_argument("--problems", default="problems", help="folder of the thesis's problem "
-                   "files (default problems)")
+    p.add_argument("--problems", help="folder of the thesis's problem files (default: the "
+                   "ones installed with bikeopt, bikeopt.problems)")
     p.add_argument("--out", default="results/reproduction",
                    help="output folder (default results/reproduction)")
     p.add_argument("--only", metavar="LIST",
                    help="comma-separated tables (3.4,D.1) or problem file stems to include")
-    p.add_argument("--workers", type=int, metavar="N",
+    p.add_argument("--workers", type=positive_int, metavar="N",
                    help="local worker processes (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS|local",
                    help="a dask.distributed scheduler address, or 'local' for a LocalCluster")
@@ -26,19 +32,15 @@ def register(sub) -> None:
                    help="only print what is stored, what is left and an estimate of the time")
     p.add_argument("--report-only", action="store_true",
                    help="no fitting: rebuild Table 3.1 and the report from the stored fits")
-    p.add_argument("--starts", type=int, help="starts per fit (default: each problem's)")
+    p.add_argument("--starts", type=positive_int,
+                   help="starts per fit (default: each problem file's)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from bikeopt.batch.executors import ExecutorSpec, available_cores
-    from bikeopt.errors import BikeoptInputError
-    from bikeopt.thesis import reproduction as report
-
-    if args.starts is not None and args.starts < 1:
-        raise BikeoptInputError("--starts", args.starts, "at least 1")
+    """Run (or resume) the reproduction and write its report."""
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
     changes = {"starts": args.starts} if args.starts is not None else None

@@ -8,13 +8,34 @@ summary figures are written at the end from every finished fit.
 
 from __future__ import annotations
 
+import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-from bikeopt.cli.common import float_list
+from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.batch.outputs import fit_lines, write_outputs
+from bikeopt.batch.runner import run_batch
+from bikeopt.batch.tasks import expand
+from bikeopt.cli.common import float_list, names, non_negative_int, positive_int
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.experiment import Experiment
+from bikeopt.estimation.problem import ESTIMATORS
+from bikeopt.estimation.problemfile import load_problem_file
+
+
+def estimator_list(text: str) -> tuple[str, ...]:
+    """Comma-separated estimator names of :data:`bikeopt.estimation.problem.ESTIMATORS`."""
+    parts = names(text)
+    bad = [p for p in parts if p not in ESTIMATORS]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown estimator {bad[0]!r}; expected some of "
+                                         f"{', '.join(ESTIMATORS)}")
+    return parts
 
 
 def register(sub) -> None:
+    """Add the ``run`` subcommand to ``sub``."""
     p = sub.add_parser("run", help="fit the problems of a problems/*.py file (as a batch)",
                        description="Gray-box fits by IPOPT multistart with exact derivatives, "
                        "one task per fit on local processes or a Dask cluster; writes one JSON "
@@ -23,17 +44,25 @@ def register(sub) -> None:
     p.add_argument("problem", metavar="PROBLEM.py")
     p.add_argument("--speeds", type=float_list, metavar="V1,V2,...",
                    help="only these speeds [m/s]")
-    p.add_argument("--conditions", metavar="C1,C2", help="only these conditions")
-    p.add_argument("--riders", metavar="R1,R2", help="only these riders (grids with riders)")
-    p.add_argument("--models", metavar="M1,M2", help="only these rider models (grids with "
-                   "models)")
-    p.add_argument("--starts", type=int, help="IPOPT starts per fit (default: the problem's)")
-    p.add_argument("--seed", type=int, help="seed of the starts (default: the problem's)")
-    p.add_argument("--out", help="output folder (default results/runs/<problem name>)")
+    p.add_argument("--conditions", type=names, metavar="C1,C2", help="only these conditions")
+    p.add_argument("--riders", type=names, metavar="R1,R2",
+                   help="only these riders (grids with riders)")
+    p.add_argument("--models", type=names, metavar="M1,M2",
+                   help="only these rider models (grids with models)")
+    p.add_argument("--estimator", type=estimator_list, metavar="E1,E2",
+                   help="fit with these estimators instead of the problem's own: "
+                   + "; ".join(f"{k}: {v}" for k, v in ESTIMATORS.items()))
+    p.add_argument("--starts", type=positive_int, help="IPOPT starts per fit (default: the "
+                   "problem file's SETTINGS)")
+    p.add_argument("--seed", type=non_negative_int, help="seed of the starts (default: the "
+                   "problem file's SETTINGS)")
+    p.add_argument("--fir", metavar="DIR", help="use the FIR results in DIR (written by "
+                   "'bikeopt fir' for the problems' dataset) instead of computing them")
+    p.add_argument("--out", help="output folder (default results/runs/<problem file name>)")
     p.add_argument("--resume", action="store_true",
-                   help="keep fits whose stored result is valid and of the same settings; "
-                   "redo missing, failed, corrupt or outdated ones")
-    p.add_argument("--workers", type=int, metavar="N",
+                   help="keep fits whose stored result is valid and of the same problem, "
+                   "settings and data; redo missing, failed, corrupt or outdated ones")
+    p.add_argument("--workers", type=positive_int, metavar="N",
                    help="local worker processes (default: every core); with "
                    "--scheduler local, the LocalCluster's workers")
     p.add_argument("--scheduler", metavar="ADDRESS|local",
@@ -45,36 +74,44 @@ def register(sub) -> None:
 
 
 def tasks_of(args):
-    """The tasks of ``args.problem`` after ``--speeds``, ``--conditions``, ``--riders``,
-    ``--models``, ``--starts``, ``--seed``."""
-    from bikeopt.batch.tasks import expand
-    from bikeopt.errors import BikeoptInputError
-    from bikeopt.estimation.problem import load_problem_file
+    """The problem file and the tasks of ``args.problem`` after the narrowing options.
 
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    pfile : ProblemFile
+    tasks : list of Task
+    """
     pfile = load_problem_file(args.problem)
     overrides = {}
-    if args.speeds:
-        overrides["speed"] = args.speeds
-    for key, text in (("condition", args.conditions), ("rider", args.riders),
-                      ("model", args.models)):
-        if text:
-            overrides[key] = text.split(",")
-    if args.starts is not None and args.starts < 1:
-        raise BikeoptInputError("--starts", args.starts, "at least 1")
+    for key, values in (("speed", args.speeds), ("condition", args.conditions),
+                        ("rider", args.riders), ("model", args.models)):
+        if values:
+            if key not in pfile.keywords:
+                raise BikeoptInputError(f"--{key}s", ",".join(map(str, values)),
+                                        f"an option of this problem file's grid (problem() "
+                                        f"takes {list(pfile.keywords)})", str(pfile.path))
+            overrides[key] = list(values)
     changes = {k: v for k, v in (("starts", args.starts), ("seed", args.seed)) if v is not None}
     tasks = expand(pfile, overrides, changes, figure=not args.no_figures,
-                   provenance={"command": " ".join(sys.argv)})
+                   provenance={"command": " ".join(sys.argv)}, estimators=args.estimator)
+    if args.fir:
+        tasks = [replace(t, problem=t.problem.with_changes(data=replace(t.problem.data,
+                                                                        fir=args.fir)))
+                 if isinstance(t.problem.data, Experiment) else t for t in tasks]
     return pfile, tasks
 
 
 def run(args) -> int:
-    from bikeopt.batch.executors import ExecutorSpec
-    from bikeopt.batch.outputs import fit_lines, write_outputs
-    from bikeopt.batch.runner import run_batch
-
+    """Run the batch and print its summary, the fits and the files written."""
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     pfile, tasks = tasks_of(args)
     out = Path(args.out or Path("results") / "runs" / pfile.path.stem)
+    if out.exists() and not out.is_dir():
+        raise BikeoptInputError("--out", str(out), "a folder for the batch (this is a file)")
     summary = run_batch(tasks, out, spec, resume=args.resume, progress=not args.no_progress)
     paths = write_outputs(summary.results, out, figures=not args.no_figures)
     unconverged = [r for r in summary.results if not r.succeeded]

@@ -57,14 +57,12 @@ def run(args) -> int:
     if not args.duration > 0:
         raise BikeoptInputError("--duration", args.duration, "a duration > 0 s")
     rider = riders.model(args.model)
-    if rider.intrinsic:
-        if args.haptics == "off":
-            raise BikeoptInputError("--haptics", "off", "'on' for the cocontraction model")
-        bike = bicycle.steering_perturbation()
-    else:
-        bike = bicycle.steer_by_wire(args.haptics)
-        if args.haptics == "off" and rider.predictor:
-            rider = rider.with_internal_model(bicycle.steer_by_wire("on"))
+    if rider.intrinsic and args.haptics == "off":
+        raise BikeoptInputError("--haptics", "off", "'on' for the cocontraction model")
+    condition = "steering" if rider.intrinsic else f"haptics-{args.haptics}"
+    bike = bicycle.plant(condition)
+    if rider.predictor:
+        rider = rider.with_internal_model(bicycle.learned(condition))
     if len(args.gains) != len(rider.gain_names):
         raise BikeoptInputError("--gains", ",".join(f"{g:g}" for g in args.gains),
                                 f"{len(rider.gain_names)} values: {','.join(rider.gain_names)}")

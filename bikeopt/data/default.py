@@ -1,43 +1,110 @@
-"""Built-in default datasets, generated on first use into a seed-checked cache.
+"""Built-in default datasets and resampled copies, kept as data products.
 
-The cache folder is ``$BIKEOPT_CACHE`` or ``~/.cache/bikeopt``; datasets live in its
-``datasets/`` sub-folder, named ``<kind>-seed<seed>-<key>`` where ``key`` starts the SHA-256
-of the generator version and all generator settings (:meth:`SynthSettings.digest`). A cached
-dataset is used only if its manifest carries that same settings hash and every file matches its
-SHA-256 (checked while loading); otherwise it is regenerated. Generation writes into a temporary
-folder that is renamed into place when complete, so a killed generation never leaves a dataset
-that looks complete, and two processes generating at once do not mix their files.
+A synthetic dataset is the product ``synthetic`` of its generator settings
+(:meth:`SynthSettings.to_json`, the generator name and version); a resampled copy is the
+product ``resampled`` of its source dataset's content digest
+(:func:`bikeopt.data.identity.dataset_digest`), the output rate and the resampler's settings
+and version. Both live below ``<cache>/products/`` (:mod:`bikeopt.products`), are verified
+file by file before use and rebuilt, with a message, when they do not verify.
 
-``default_dataset(kind, sample_rate=200)`` returns the default dataset resampled to 200 Hz (the
-fits' rate); the resampled copy is cached too, keyed by the source's manifest hash and the
-anti-alias filter settings.
+``default_dataset(kind)`` is the generated dataset at its recording rate (1000 Hz);
+``default_dataset(kind, sample_rate=200)`` its copy at the fits' rate.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
 import shutil
 import sys
-import uuid
 from pathlib import Path
 
 from bikeopt.data import resample as resampling
 from bikeopt.data.format import Dataset
+from bikeopt.data.identity import dataset_digest
 from bikeopt.data.loader import load_dataset
-from bikeopt.data.manifest import MANIFEST, read_manifest
-from bikeopt.data.synthetic import SynthSettings, default_settings, default_workers, synthesize
+from bikeopt.data.manifest import read_manifest
+from bikeopt.data.synthetic import (
+    GENERATOR,
+    GENERATOR_VERSION,
+    SynthSettings,
+    default_settings,
+    default_workers,
+    synthesize,
+)
 from bikeopt.data.writer import TRUTH_DIR, DatasetWriter
-from bikeopt.errors import BikeoptInputError
-
-RESAMPLER_VERSION = 1
+from bikeopt.products import Product, obtain
 
 
-def cache_root(cache=None) -> Path:
-    """Folder of cached datasets: ``cache`` or ``$BIKEOPT_CACHE`` or ``~/.cache/bikeopt``,
-    plus ``datasets``."""
-    base = cache or os.environ.get("BIKEOPT_CACHE") or Path.home() / ".cache" / "bikeopt"
-    return Path(base) / "datasets"
+def synthetic_product(settings: SynthSettings, *, cache=None, workers: int | None = None,
+                      verbose: bool = True) -> Product:
+    """The generated dataset of ``settings`` as a verified product (generated if needed).
+
+    Parameters
+    ----------
+    settings : SynthSettings
+    cache : str or Path, optional
+        Cache folder (default :func:`bikeopt.runtime.cache_root`).
+    workers : int, optional
+        Processes for a (re)generation; default :func:`default_workers`.
+    verbose : bool
+        Say on stderr when the dataset is generated (it takes tens of seconds).
+
+    Returns
+    -------
+    Product
+        Its folder is the dataset folder.
+    """
+    inputs = {"generator": GENERATOR, "version": GENERATOR_VERSION,
+              "settings": settings.to_json()}
+
+    def make(folder: Path) -> None:
+        if verbose:
+            print(f"bikeopt: generating the synthetic {settings.kind} dataset (seed "
+                  f"{settings.seed}; once, it is kept in the cache)", file=sys.stderr)
+        synthesize(settings, folder, workers=workers or default_workers(), overwrite=True)
+
+    return obtain("synthetic", inputs, make, root=cache,
+                  describe=f"the synthetic {settings.kind} dataset")
+
+
+def resampled_product(path, sample_rate: float, *, cache=None) -> Product:
+    """The dataset at ``path`` resampled to ``sample_rate`` [Hz], as a verified product.
+
+    The truth signals (5 ms grid whatever the recording rate) are copied unchanged.
+
+    Parameters
+    ----------
+    path : str or Path
+        Source dataset folder.
+    sample_rate : float
+        Output rate [Hz].
+    cache : str or Path, optional
+
+    Returns
+    -------
+    Product
+    """
+    path = Path(path)
+    manifest = read_manifest(path)
+    resampling.rational_ratio(manifest.sample_rate, sample_rate)  # bad rates fail before work
+    inputs = {"source": dataset_digest(path), "sample_rate": float(sample_rate),
+              "resampler": resampling.settings()}
+
+    def make(folder: Path) -> None:
+        dataset = load_dataset(path)
+        writer = DatasetWriter(folder, dataset.kind, sample_rate, "npy", overwrite=True)
+        for run in dataset.runs:
+            writer.add(resampling.resample_run(run, sample_rate))
+        truth = dict(dataset.truth) if dataset.truth else None
+        if truth is not None:
+            if (path / TRUTH_DIR).is_dir():
+                shutil.copytree(path / TRUTH_DIR, folder / TRUTH_DIR)
+            writer.truth_runs = dict(truth.pop("signals", {}))
+        writer.close(truth=truth, generator={"name": "bikeopt.data.resample", **inputs},
+                     description=f"{manifest.description} Resampled to {sample_rate:g} Hz "
+                                 "(anti-alias FIR, zero phase; w as the mean over each step).")
+
+    return obtain("resampled", inputs, make, root=cache,
+                  describe=f"the {sample_rate:g} Hz copy of {path}")
 
 
 def default_dataset(kind: str = "lateral", sample_rate: float | None = None, *, cache=None,
@@ -57,121 +124,37 @@ def default_dataset(kind: str = "lateral", sample_rate: float | None = None, *, 
     workers : int, optional
         Processes for a (re)generation; default: the available cores, at most 4.
     verbose : bool
-        Say on stderr when a dataset is being generated (it takes tens of seconds).
+        Say on stderr when a dataset is being generated.
 
     Returns
     -------
     Dataset
         Validated, with ``truth`` set.
     """
+    path = default_dataset_path(kind, sample_rate, cache=cache, workers=workers,
+                                verbose=verbose)
+    return load_dataset(path)
+
+
+def default_dataset_path(kind: str = "lateral", sample_rate: float | None = None, *,
+                         cache=None, workers: int | None = None, verbose: bool = True) -> Path:
+    """Folder of a built-in dataset (verified, generated if needed), without loading it.
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+    sample_rate : float, optional
+        [Hz]; default the recording rate.
+    cache : str or Path, optional
+    workers : int, optional
+    verbose : bool
+
+    Returns
+    -------
+    Path
+    """
     settings = default_settings(kind)
-    if sample_rate is not None and sample_rate != settings.sample_rate:
-        # A valid resampled copy of an intact source does not need the 1000 Hz data in memory.
-        source = _synthetic_path(settings, cache)
-        if _manifest_matches(source, settings):
-            derived, key = _resampled_path_key(source, sample_rate)
-            low = _try_load(derived, lambda m: m.generator == key)
-            if low is not None:
-                return low
-    dataset = cached_synthetic(settings, cache=cache, workers=workers, verbose=verbose)
-    if sample_rate is None or sample_rate == dataset.sample_rate:
-        return dataset
-    return cached_resampled(dataset, sample_rate)
-
-
-def _synthetic_path(settings: SynthSettings, cache) -> Path:
-    return cache_root(cache) / f"{settings.kind}-seed{settings.seed}-{settings.digest()[:16]}"
-
-
-def _manifest_matches(path: Path, settings: SynthSettings) -> bool:
-    try:
-        return (read_manifest(path).generator or {}).get("settings_sha256") == settings.digest()
-    except BikeoptInputError:
-        return False
-
-
-def _resampled_path_key(path: Path, sample_rate: float):
-    """Folder and manifest key of the resampled copy of the dataset at ``path``."""
-    source_hash = hashlib.sha256((path / MANIFEST).read_bytes()).hexdigest()
-    key = {"name": "bikeopt.data.resample", "version": RESAMPLER_VERSION,
-           "source_manifest_sha256": source_hash, "sample_rate": float(sample_rate),
-           "pass_fraction": resampling.PASS_FRACTION,
-           "attenuation_db": resampling.ATTENUATION_DB}
-    return path.with_name(f"{path.name}-{float(sample_rate):g}Hz"), key
-
-
-def cached_synthetic(settings: SynthSettings, *, cache=None, workers: int | None = None,
-                     verbose: bool = True) -> Dataset:
-    """The synthetic dataset of ``settings`` from the cache, generated (or regenerated, if
-    missing or corrupt) as needed. :func:`default_dataset` uses it with the default settings."""
-    path = _synthetic_path(settings, cache)
-
-    def make(tmp: Path) -> None:
-        if verbose:
-            print(f"bikeopt: generating the synthetic {settings.kind} dataset into {path} "
-                  "(once; it is cached)", file=sys.stderr)
-        synthesize(settings, tmp, workers=workers or default_workers())
-
-    return _cached(path, lambda m: (m.generator or {}).get("settings_sha256")
-                   == settings.digest(), make)
-
-
-def cached_resampled(dataset: Dataset, sample_rate: float) -> Dataset:
-    """``dataset`` (loaded from a folder) resampled to ``sample_rate`` [Hz], cached beside it
-    as ``<folder>-<rate>Hz`` and keyed by the source manifest's hash and the filter settings."""
-    path = Path(dataset.path)
-    resampling.rational_ratio(dataset.sample_rate, sample_rate)  # bad rates fail before writing
-    derived, key = _resampled_path_key(path, sample_rate)
-
-    def make(tmp: Path) -> None:
-        writer = DatasetWriter(tmp, dataset.kind, sample_rate, "npy")
-        for run in dataset.runs:
-            writer.add(resampling.resample_run(run, sample_rate))
-        truth = dict(dataset.truth) if dataset.truth else None
-        if truth is not None:
-            # The truth signals are on the 5 ms simulation grid whatever the recording rate.
-            if (path / TRUTH_DIR).is_dir():
-                shutil.copytree(path / TRUTH_DIR, tmp / TRUTH_DIR)
-            writer.truth_runs = dict(truth.pop("signals", {}))
-        writer.close(truth=truth, generator=key,
-                     description=f"{read_manifest(path).description} Resampled to "
-                                 f"{sample_rate:g} Hz (anti-alias FIR, zero phase).")
-
-    return _cached(derived, lambda m: m.generator == key, make)
-
-
-def _cached(path: Path, matches, make) -> Dataset:
-    """Load the dataset at ``path`` if its manifest ``matches`` and it validates; otherwise
-    build it with ``make(tmp)`` in a temporary folder, move it into place and load it."""
-    dataset = _try_load(path, matches)
-    if dataset is not None:
-        return dataset
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    try:
-        make(tmp)
-        if path.exists():
-            # Another process may have finished first; keep its copy if it is good.
-            if _try_load(path, matches) is None:
-                shutil.rmtree(path)
-        if not path.exists():
-            os.rename(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-    dataset = _try_load(path, matches)
-    if dataset is None:
-        raise BikeoptInputError("cache", str(path), "a dataset that validates after "
-                                "generation (is the cache folder writable and not full?)")
-    return dataset
-
-
-def _try_load(path: Path, matches) -> Dataset | None:
-    if not (path / MANIFEST).is_file():
-        return None
-    try:
-        if not matches(read_manifest(path)):
-            return None
-        return load_dataset(path)
-    except BikeoptInputError:
-        return None
+    path = synthetic_product(settings, cache=cache, workers=workers, verbose=verbose).folder
+    if sample_rate is None or float(sample_rate) == settings.sample_rate:
+        return path
+    return resampled_product(path, sample_rate, cache=cache).folder

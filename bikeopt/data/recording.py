@@ -36,16 +36,14 @@ DT = 0.005
 def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
     """The bicycle of a synthetic run: steer-by-wire with haptics on/off (lateral), or the
     chapter-4 steering-perturbation variant (haptics on)."""
-    if kind == "lateral":
-        return bicycles.steer_by_wire("on" if condition == "haptics-on" else "off")
-    return bicycles.steering_perturbation()
+    return bicycles.plant(condition if kind == "lateral" else "steering")
 
 
 def rider_model(kind: str) -> riders.RiderModel:
     """VDROP with a haptics-on internal model (lateral; the rider does not re-learn the
     haptics-off bicycle, thesis 3.3.3), or the cocontraction model (steering)."""
     if kind == "lateral":
-        return riders.vdrop(internal_model=bicycles.steer_by_wire("on"))
+        return riders.vdrop(internal_model=bicycles.learned("haptics-off"))
     return riders.cocontraction()
 
 

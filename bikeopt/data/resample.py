@@ -27,6 +27,20 @@ PASS_FRACTION = 0.8
 ATTENUATION_DB = 80.0
 """Stop-band attenuation (and pass-band ripple 10^(-80/20) = 1e-4)."""
 
+VERSION = 1
+"""Bump whenever a change alters resampled values: resampled copies are keyed by it."""
+
+
+def settings() -> dict:
+    """Everything that shapes a resampled copy (the key of its cached product).
+
+    Returns
+    -------
+    dict
+    """
+    return {"version": VERSION, "pass_fraction": PASS_FRACTION,
+            "attenuation_db": ATTENUATION_DB}
+
 
 def rational_ratio(rate_in: float, rate_out: float) -> tuple[int, int]:
     """``(up, down)`` with ``rate_out / rate_in = up / down`` exactly (to 1e-9), both <= 1000."""
@@ -98,10 +112,39 @@ def resample_time(time: np.ndarray, rate_in: float, rate_out: float) -> np.ndarr
     return time[0] + np.arange(n_out) / rate_out
 
 
+def resample_columns(columns: dict, rate_in: float, rate_out: float) -> dict:
+    """Resample named signals of equal length with :func:`resample`.
+
+    Parameters
+    ----------
+    columns : dict of str -> array_like, shape (N,)
+    rate_in, rate_out : float
+        [Hz].
+
+    Returns
+    -------
+    dict of str -> ndarray
+        Same names, resampled.
+    """
+    names = tuple(columns)
+    stacked = resample(np.vstack([np.asarray(columns[n], dtype=float) for n in names]),
+                       rate_in, rate_out, axis=1)
+    return dict(zip(names, stacked, strict=True))
+
+
 def resample_run(run, rate_out: float):
-    """A :class:`~bikeopt.data.format.Run` resampled to ``rate_out`` [Hz] (every signal)."""
-    names = tuple(run.signals)
-    stacked = resample(np.vstack([run.signals[n] for n in names]), run.sample_rate, rate_out,
-                       axis=1)
+    """A :class:`~bikeopt.data.format.Run` resampled to ``rate_out`` [Hz] (every signal).
+
+    Parameters
+    ----------
+    run : Run
+    rate_out : float
+        [Hz].
+
+    Returns
+    -------
+    Run
+    """
+    signals = resample_columns(run.signals, run.sample_rate, rate_out)
     time = resample_time(run.time, run.sample_rate, rate_out)
-    return run.with_signals(time, dict(zip(names, stacked, strict=True)), float(rate_out))
+    return run.with_signals(time, signals, float(rate_out))

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -33,6 +32,8 @@ from bikeopt.data.pulses import PulseSettings
 from bikeopt.data.writer import DatasetWriter, write_run
 from bikeopt.errors import BikeoptInputError, require_positive
 from bikeopt.model.neuromuscular import schwab2013
+from bikeopt.parallel import ProcessPool
+from bikeopt.runtime import available_cores
 
 GENERATOR = "bikeopt.data.synthetic"
 GENERATOR_VERSION = 1
@@ -347,14 +348,14 @@ def synthesize(settings: SynthSettings, out, *, file_format: str = "npy",
         workers = default_workers() if settings.riders >= 4 else 1
     writer = DatasetWriter(out, settings.kind, settings.sample_rate, file_format, overwrite)
     subsets = split_riders(settings)
+    args = [(settings, i, subsets[rider_name(i)], str(writer.path), writer.suffix)
+            for i in range(settings.riders)]
     if workers > 1 and settings.riders > 1:
-        from bikeopt.data.workers import run_riders
-
-        done = run_riders(settings, [[i, subsets[rider_name(i)]] for i in range(settings.riders)],
-                          str(writer.path), writer.suffix, min(workers, settings.riders))
+        with ProcessPool(min(workers, settings.riders)) as pool:
+            futures = [pool.submit(_make_rider, *a) for a in args]
+            done = [f.result() for f in futures]
     else:
-        done = [_make_rider(settings, i, subsets[rider_name(i)], str(writer.path), writer.suffix)
-                for i in range(settings.riders)]
+        done = [_make_rider(*a) for a in args]
     rider_records, run_facts = {}, {}
     for rider, record, results in done:
         rider_records[rider] = record
@@ -401,8 +402,4 @@ def _description(settings: SynthSettings) -> str:
 
 def default_workers() -> int:
     """Processes for a large generation: the cores available, at most 4."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n = os.cpu_count() or 1
-    return max(1, min(4, n))
+    return max(1, min(4, available_cores()))

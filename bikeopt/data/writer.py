@@ -9,32 +9,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
-import uuid
 from pathlib import Path
 
 from bikeopt.data.format import COLUMNS, FORMAT_NAME, Run, units_for
 from bikeopt.data.manifest import MANIFEST, Manifest, RunEntry
 from bikeopt.data.runfiles import encode_run
 from bikeopt.errors import BikeoptInputError
+from bikeopt.io import atomic_write_bytes
 
 TRUTH = "truth.json"
 TRUTH_DIR = "truth"
 FILE_FORMATS = ("npy", "csv")
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def dumps_json(obj) -> bytes:
@@ -57,7 +43,7 @@ def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict 
     columns = {"time": run.time, **run.signals}
     data = encode_run(columns, COLUMNS, suffix)
     rel = f"runs/{run.run_id}{suffix}"
-    write_atomic(folder / rel, data)
+    atomic_write_bytes(folder / rel, data)
     entry = RunEntry(file=rel, n_samples=run.n_samples,
                      sha256=hashlib.sha256(data).hexdigest(), **run.metadata())
     truth_info = None
@@ -65,7 +51,7 @@ def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict 
         order = tuple(truth_order or truth_signals)
         tdata = encode_run(truth_signals, order, ".npy")
         trel = f"{TRUTH_DIR}/{run.run_id}.npy"
-        write_atomic(folder / trel, tdata)
+        atomic_write_bytes(folder / trel, tdata)
         truth_info = {"file": trel, "sha256": hashlib.sha256(tdata).hexdigest()}
     return entry, truth_info
 
@@ -148,14 +134,14 @@ class DatasetWriter:
         if truth is not None:
             truth = dict(truth, format=FORMAT_NAME + "-truth",
                          signals={k: self.truth_runs[k] for k in sorted(self.truth_runs)})
-            write_atomic(self.path / TRUTH, dumps_json(truth))
+            atomic_write_bytes(self.path / TRUTH, dumps_json(truth))
             truth_name = TRUTH
         units = units_for(self.kind)
         manifest = Manifest(kind=self.kind, sample_rate=self.sample_rate,
                             channels=tuple((c, units[c]) for c in COLUMNS),
                             runs=tuple(self.entries), truth=truth_name,
                             description=description, generator=generator)
-        write_atomic(self.path / MANIFEST, manifest.dumps().encode("utf-8"))
+        atomic_write_bytes(self.path / MANIFEST, manifest.dumps().encode("utf-8"))
         return manifest
 
 

@@ -1,14 +1,21 @@
 """The gray-box cost of thesis eq. 3.12 / 4.1 with its exact gradient and Hessian.
 
 ``V_N(theta) = 1/N sum_runs sum_k sum_terms weight (yhat - y)^2 / scale^2`` for fit terms and
-``weight yhat^2 / scale^2`` for the torque-effort term, ``N`` the number of samples over all
-runs. Every run is simulated from rest with its own disturbance. The gradient comes from one
-adjoint pass per run, the Hessian from second-order forward sensitivities; both are exact.
+``weight yhat^2 / scale^2`` for an effort term (the simulated signal itself, no target), ``N``
+the number of samples over all runs. Every run is simulated from rest with its own disturbance.
+
+Derivatives, all exact:
+
+- gradient: one adjoint (transposed-loop) pass per run, whatever the number of gains;
+- Hessian: ``sum_k J_i' diag(c_k) J_j`` plus the second-order term from that same adjoint
+  pass, with the output sensitivities ``J_i`` from one loop run per gain (a gain enters where
+  the remnant does, so its sensitivity is the loop's response to an injection,
+  :meth:`bikeopt.loop.closedloop.ClosedLoop.cost_hessian`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,12 +40,15 @@ class CostTerm:
         Largest allowable value ``ybar`` [rad or N m].
     kind : {"fit", "effort"}
         ``fit``: ``(yhat - y)^2``; ``effort``: ``yhat^2`` (the simulated signal itself).
+    equation : str
+        Where the term comes from (e.g. ``"3.12"``), for tables and reports.
     """
 
     channel: str
     weight: float
     scale: float
     kind: str = "fit"
+    equation: str = ""
 
     def __post_init__(self):
         if self.kind not in ("fit", "effort"):
@@ -48,14 +58,67 @@ class CostTerm:
         if not self.weight >= 0:
             raise BikeoptInputError(f"weight of {self.channel}", self.weight, "a weight >= 0")
 
+    def describe(self) -> str:
+        """The term as a formula, e.g. ``0.8 (delta_hat - delta)^2 / 0.4^2 (eq. 3.12)``."""
+        body = (f"({self.channel}_hat - {self.channel})^2" if self.kind == "fit"
+                else f"{self.channel}_hat^2")
+        where = f" (eq. {self.equation})" if self.equation else ""
+        return f"{self.weight:g} {body} / {self.scale:g}^2{where}"
 
-LATERAL_COST = (CostTerm("delta", 0.8, 0.4), CostTerm("psi", 0.16, 0.4),
-                CostTerm("T_delta", 0.04, 10.0, "effort"))
-"""Thesis eq. 3.12."""
 
-STEERING_COST = (CostTerm("delta", 0.16, 0.4), CostTerm("phi", 0.8, 0.4),
-                 CostTerm("T_delta", 0.04, 10.0, "effort"))
-"""Thesis eq. 4.1."""
+def fit_term(channel: str, weight: float, scale: float, equation: str = "") -> CostTerm:
+    """A fit term ``weight (yhat - y)^2 / scale^2`` on ``channel``.
+
+    Parameters
+    ----------
+    channel : str
+        Output name.
+    weight : float
+        [-].
+    scale : float
+        [rad or N m].
+    equation : str
+        Source label, e.g. ``"3.12"``.
+
+    Returns
+    -------
+    CostTerm
+    """
+    return CostTerm(channel, weight, scale, "fit", equation)
+
+
+def effort_term(channel: str, weight: float, scale: float, equation: str = "") -> CostTerm:
+    """An effort term ``weight yhat^2 / scale^2``: the simulated signal itself penalised.
+
+    It regularises the estimate toward small outputs (thesis eq. 3.12's torque term), so an
+    estimator with it is not a measurement of the rider's gains (docs/estimators.md).
+
+    Parameters
+    ----------
+    channel : str
+    weight : float
+    scale : float
+    equation : str
+
+    Returns
+    -------
+    CostTerm
+    """
+    return CostTerm(channel, weight, scale, "effort", equation)
+
+
+def without_effort(terms) -> tuple:
+    """The cost terms with every effort term removed (output error only).
+
+    Parameters
+    ----------
+    terms : sequence of CostTerm
+
+    Returns
+    -------
+    tuple of CostTerm
+    """
+    return tuple(t for t in terms if t.kind != "effort")
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,14 +132,11 @@ class FitRun:
         Measured disturbance [N or N m].
     targets : dict of str -> ndarray, shape (N,)
         Non-parametric (or measured) outputs to fit, by channel.
-    measured : dict of str -> ndarray, shape (N,)
-        The measured signals of the run, for figures (may be empty).
     """
 
     run_id: str
     w: np.ndarray
     targets: dict
-    measured: dict = field(default_factory=dict)
 
 
 class GrayBoxCost:
@@ -209,18 +269,6 @@ class GrayBoxCost:
         for out, d_out, curv, mu in parts:
             H += self.loop.cost_hessian(out, K, d_out, curv, adjoint=mu)
         return H[np.ix_(self._idx, self._idx)]
-
-    def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
-        """Stacked weighted residuals ``r`` and their Jacobian, with ``V_N = r'r / N``."""
-        K = self.full_gains(theta)
-        rs, Js = [], []
-        for i, r in enumerate(self.runs):
-            out, jac = self.loop.derivatives(r.w, K, order=1)
-            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                s = np.sqrt(t.weight)
-                rs.append(s * e)
-                Js.append(s * jac[:, col, :][:, self._idx] / t.scale)
-        return np.concatenate(rs), np.vstack(Js)
 
     def outputs(self, theta) -> list[np.ndarray]:
         """Simulated outputs of every run at ``theta``, shape (N, n_outputs) each."""

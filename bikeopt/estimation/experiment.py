@@ -1,30 +1,91 @@
-"""The data a gray-box fit sees: non-parametric outputs of the chosen rider at the fit rate.
+"""The data of a gray-box fit, as objects: which runs, which signals, prepared once.
 
-Thesis 3.2 steps 1-4: every run is turned into FIRs, the IRFs are filtered, the median rider of a
-subset is found, and its IRFs are convolved with each run's measured disturbance. The outputs of
-``bikeopt fir`` hold exactly that (``fir.json`` and ``nonparametric.npz`` at 200 Hz); for a
-dataset without such a folder, bikeopt runs the FIR step once and caches its results beside the
-dataset cache, keyed by the dataset's manifest.
+An *experiment* says what a problem is fitted to (pyomo parmest's ``Experiment``, kept apart
+from the estimator):
+
+- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run is turned into FIRs, the IRFs
+  are filtered at 10 Hz, the median rider of a subset is found, and its IRFs are convolved with
+  each of its runs' measured disturbance (``rider="median"``); or a named rider's own IRFs are
+  convolved with its runs' disturbance (chapter 4's individual fits).
+- :class:`MeasuredSignals`: the measured signals of the same runs, resampled to the fit's rate.
+- :class:`GivenRuns`: runs already in memory (simulations, tests, bootstrap replicates).
+
+Preparing an experiment (:meth:`Experiment.prepare`) locates the dataset, computes its content
+digest and obtains its FIR results from the cache (:func:`bikeopt.nonparametric.fir_results`)
+or from a ``bikeopt fir`` folder; the resulting :class:`DataProducts` travel with a batch's
+tasks, so a worker reads only the small files it needs.
 """
 
 from __future__ import annotations
 
-import functools
 import hashlib
-import json
-import os
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from bikeopt.data.default import default_dataset_path
+from bikeopt.data.identity import dataset_digest
+from bikeopt.data.loader import load_run
+from bikeopt.data.manifest import read_manifest
+from bikeopt.data.resample import resample_columns, resample_run
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.cost import FitRun
+from bikeopt.nonparametric import FirResults, fir_results, nonparametric_output
+
+SUBSETS = ("train", "validation")
+DATA_CONDITIONS = ("haptics-on", "haptics-off")
+SPEED_MATCH = 0.05
+"""Largest difference [m/s] between a run's nominal speed and the problem's speed."""
 
 
 @dataclass(frozen=True)
-class DataSpec:
-    """Which data a problem fits.
+class DataProducts:
+    """Where an experiment's data lives once prepared.
+
+    Attributes
+    ----------
+    dataset : str
+        Content digest of the dataset (:func:`bikeopt.data.identity.dataset_digest`).
+    path : str
+        Dataset folder.
+    fir : str
+        Folder of its FIR results (cache product or ``bikeopt fir`` output).
+    """
+
+    dataset: str
+    path: str
+    fir: str
+
+
+def dataset_path(name: str) -> Path:
+    """The folder of a dataset named ``default:KIND`` or by its path.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    Path
+    """
+    if name.startswith("default:") and not Path(name).exists():
+        kind = name.split(":", 1)[1]
+        if kind not in ("lateral", "steering"):
+            raise BikeoptInputError("dataset", name, "default:lateral, default:steering or a "
+                                    "dataset folder")
+        return default_dataset_path(kind)
+    path = Path(name)
+    if not (path / "manifest.json").is_file():
+        raise BikeoptInputError("dataset", name, "a dataset folder holding manifest.json, "
+                                "default:lateral or default:steering")
+    return path
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Runs of one rider (or the median rider) of a dataset, at the problem's speed.
 
     Attributes
     ----------
@@ -32,151 +93,302 @@ class DataSpec:
         ``default:lateral``, ``default:steering`` or a dataset folder.
     subset : {"train", "validation"}
     condition : {"haptics-on", "haptics-off"}
-        Condition of the *data* (the thesis fits all three model conditions to haptics-on data).
+        Condition of the *data* (the thesis fits all three model conditions to haptics-on
+        data).
     rider : str
-        ``median`` (the subset's median rider, fitted to the median rider's IRFs convolved
-        with its runs' disturbances: chapter 3) or a rider name (that rider's own IRFs: the
-        individual fits of chapter 4; the subset is then the rider's own).
-    source : {"nonparametric", "measured"}
-        Fit the non-parametric outputs (the thesis) or the measured signals.
+        ``median``: the subset's median rider (thesis 3.2 step 3); or a rider name (that
+        rider's runs, whatever its subset).
     fir : str or None
-        Folder of ``bikeopt fir`` results to use; default: computed once and cached.
+        Folder written by ``bikeopt fir`` to use; default: computed once into the cache.
     """
 
     dataset: str = "default:lateral"
     subset: str = "train"
     condition: str = "haptics-on"
     rider: str = "median"
-    source: str = "nonparametric"
     fir: str | None = None
 
+    SOURCE: ClassVar[str] = ""
+
     def __post_init__(self):
-        if self.source not in ("nonparametric", "measured"):
-            raise BikeoptInputError("data source", self.source, "'nonparametric' or 'measured'")
+        where = f"{type(self).__name__}"
+        if self.subset not in SUBSETS:
+            raise BikeoptInputError("subset", self.subset, f"one of {SUBSETS}", where)
+        if self.condition not in DATA_CONDITIONS:
+            raise BikeoptInputError("condition", self.condition, f"one of {DATA_CONDITIONS} "
+                                    "(the condition of the recorded data)", where)
+        if not isinstance(self.rider, str) or not self.rider:
+            raise BikeoptInputError("rider", self.rider, "'median' or a rider name", where)
+
+    @property
+    def source(self) -> str:
+        """``nonparametric`` or ``measured``: which signals are fitted."""
+        return self.SOURCE
+
+    def describe(self) -> str:
+        """One line for tables and reports."""
+        who = ("the median rider of the " + self.subset + " subset" if self.rider == "median"
+               else f"rider {self.rider}")
+        return f"{self.source} signals of {who}, {self.condition} data of {self.dataset}"
+
+    def to_dict(self) -> dict:
+        """The fields and the source, JSON-ready."""
+        return {"source": self.source, **asdict(self)}
+
+    def prepare(self) -> DataProducts:
+        """Locate the dataset, digest its content and obtain its FIR results.
+
+        Returns
+        -------
+        DataProducts
+        """
+        path = dataset_path(self.dataset)
+        digest = dataset_digest(path)
+        if self.fir is not None:
+            fir = FirResults.open(self.fir, digest).folder
+        else:
+            fir = fir_results(path, digest=digest).folder
+        return DataProducts(dataset=digest, path=str(path), fir=str(fir))
+
+    def load(self, speed: float, channels, products: DataProducts | None = None,
+             rate: float = 200.0) -> tuple[list[FitRun], dict]:
+        """The runs at ``speed`` with their targets for ``channels``, at ``rate``.
+
+        Parameters
+        ----------
+        speed : float
+            [m/s].
+        channels : sequence of str
+            Signals to load as targets (fitted or only reported).
+        products : DataProducts, optional
+            From :meth:`prepare` (prepared now if not given).
+        rate : float
+            Sample rate of the fit [Hz].
+
+        Returns
+        -------
+        runs : list of FitRun
+        info : dict
+            Rider, run ids, dataset digest and sample rate (the result's provenance).
+        """
+        products = products or self.prepare()
+        fir = FirResults.open(products.fir, products.dataset)
+        rider, chosen = self._choose(fir.summary, speed)
+        runs = [self._fit_run(fir, products, r, channels, rate) for r in chosen]
+        info = {"dataset": self.dataset, "dataset_digest": products.dataset,
+                "path": products.path, "rider": rider,
+                "runs": [r.run_id for r in runs], "sample_rate": float(rate),
+                "source": self.source, "subset": self.subset, "condition": self.condition}
+        return runs, info
+
+    def measured(self, run_id: str, channels, products: DataProducts,
+                 rate: float = 200.0) -> dict:
+        """One run's measured signals resampled to ``rate`` (figures, measured-signal fits).
+
+        Parameters
+        ----------
+        run_id : str
+        channels : sequence of str
+        products : DataProducts
+        rate : float
+            [Hz].
+
+        Returns
+        -------
+        dict of str -> ndarray, shape (N,)
+        """
+        run = _load(products, run_id)
+        if run.sample_rate != rate:
+            run = resample_run(run, rate)
+        return {c: np.asarray(run[c]) for c in ("w", *channels) if c in run.signals}
+
+    def _choose(self, summary: dict, speed: float) -> tuple[str, list[dict]]:
+        """The rider (the median rider resolved) and its runs at ``speed``."""
+        runs = summary["runs"]
+        rider = self.rider
+        if rider == "median":
+            group = next((g for g in summary["groups"] if g["subset"] == self.subset
+                          and g["condition"] == self.condition), None)
+            if group is None:
+                mine = [r for r in runs if r["subset"] == self.subset
+                        and r["condition"] == self.condition]
+                if mine and all(r["excluded"] for r in mine):
+                    listed = ", ".join(f"{r['run_id']} ({_vafs(r)})" for r in mine[:12])
+                    raise BikeoptInputError(
+                        "data", f"{self.subset}/{self.condition}", "runs that pass the FIR VAF "
+                        f"threshold: every one of its {len(mine)} runs was excluded: {listed}"
+                        + (" ..." if len(mine) > 12 else ""))
+                present = sorted({f"{r['subset']}/{r['condition']}" for r in runs})
+                raise BikeoptInputError("data", f"{self.subset}/{self.condition}",
+                                        f"a subset/condition of the dataset: {present}")
+            rider = group["median_rider"]
+        else:
+            riders = sorted({r["rider"] for r in runs})
+            if rider not in riders:
+                raise BikeoptInputError("rider", rider, f"a rider of the dataset: {riders}")
+        own = self.rider != "median"
+        chosen = [r for r in runs if r["rider"] == rider and (own or r["subset"] == self.subset)
+                  and r["condition"] == self.condition and abs(r["speed"] - speed) < SPEED_MATCH]
+        if not chosen:
+            speeds = sorted({r["speed"] for r in runs if r["rider"] == rider
+                             and r["condition"] == self.condition})
+            raise BikeoptInputError("speed", speed, f"a speed of rider {rider} in the "
+                                    f"{self.condition} data: {speeds}")
+        usable = [r for r in chosen if not r["excluded"]] if self.source == "nonparametric" \
+            else chosen
+        if not usable:
+            raise BikeoptInputError("runs", [r["run_id"] for r in chosen], "at least one run "
+                                    "that passed the FIR VAF threshold: "
+                                    + ", ".join(f"{r['run_id']} ({_vafs(r)})" for r in chosen))
+        return rider, usable
+
+    def _fit_run(self, fir, products, entry, channels, rate) -> FitRun:
+        raise NotImplementedError
 
 
-def load_dataset_spec(name: str):
-    """A dataset by name: ``default:KIND`` or a folder."""
-    from bikeopt.data import default_dataset, load_dataset
-
-    if name.startswith("default:"):
-        return default_dataset(name.split(":", 1)[1])
-    return load_dataset(name)
+def _vafs(run: dict) -> str:
+    return ", ".join(f"VAF_{k} {v:.1f} %" for k, v in run["fit_vaf_percent"].items()
+                     if v is not None)
 
 
-def _fir_cache(dataset) -> Path:
-    root = Path(os.environ.get("BIKEOPT_CACHE") or Path.home() / ".cache" / "bikeopt")
-    manifest = Path(dataset.path) / "manifest.json"
-    key = hashlib.sha256(manifest.read_bytes()).hexdigest()[:16]
-    return root / "nonparametric" / f"{Path(dataset.path).name}-{key}"
+def _load(products: DataProducts, run_id: str):
+    """One run of the prepared dataset, read and validated on its own."""
+    folder = Path(products.path)
+    manifest = read_manifest(folder)
+    entry = next((e for e in manifest.runs if e.run_id == run_id), None)
+    if entry is None:
+        raise BikeoptInputError("run_id", run_id, f"a run of {folder}")
+    return load_run(folder, entry, manifest.sample_rate)
 
 
-@functools.lru_cache(maxsize=4)
-def cached_dataset(name: str):
-    return load_dataset_spec(name)
+@dataclass(frozen=True)
+class NonparametricOutputs(Experiment):
+    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate."""
+
+    SOURCE: ClassVar[str] = "nonparametric"
+
+    def _fit_run(self, fir, products, entry, channels, rate) -> FitRun:
+        run_id = entry["run_id"]
+        if self.rider == "median":
+            np_rate, _, outputs = fir.nonparametric()
+            if run_id not in outputs:
+                raise BikeoptInputError("run", run_id, "a run with non-parametric outputs in "
+                                        f"{fir.folder}")
+            if abs(np_rate - rate) > 1e-9 * rate:
+                raise BikeoptInputError("non-parametric rate", np_rate, f"{rate:g} Hz (the "
+                                        "fit's rate)", str(fir.folder))
+            data = outputs[run_id]
+        else:
+            run = _load(products, run_id)
+            outs = nonparametric_output(fir.filtered_irfs(run_id), run["w"], run.sample_rate)
+            data = resample_columns({"w": run["w"], **outs}, run.sample_rate, rate)
+        return FitRun(run_id, np.asarray(data["w"]),
+                      {c: np.asarray(data[c]) for c in channels if c in data})
 
 
-@functools.lru_cache(maxsize=8)
-def fir_results(dataset_name: str, fir: str | None = None):
-    """``(summary, sample_rate, outputs)`` of the FIR step for a dataset (cached)."""
-    from bikeopt.nonparametric import load_nonparametric
+@dataclass(frozen=True)
+class MeasuredSignals(Experiment):
+    """The measured signals of the same runs, resampled to the fit's rate."""
 
-    folder = fir_folder(dataset_name, fir)
-    summary = json.loads((folder / "fir.json").read_text())
-    rate, _, outputs = load_nonparametric(folder)
-    return summary, rate, outputs
+    SOURCE: ClassVar[str] = "measured"
 
-
-@functools.lru_cache(maxsize=8)
-def fir_folder(dataset_name: str, fir: str | None = None) -> Path:
-    """Folder of ``bikeopt fir`` results for a dataset, computed into the cache if needed."""
-    from bikeopt.nonparametric import analyse_riders, identify_runs
-    from bikeopt.nonparametric.results import write_results
-
-    if fir is None:
-        dataset = cached_dataset(dataset_name)
-        folder = _fir_cache(dataset)
-        if not (folder / "fir.json").is_file():
-            firset = identify_runs(dataset, progress=True)
-            write_results(folder, firset, analyse_riders(firset, dataset), dataset, 200.0)
-    else:
-        folder = Path(fir)
-        if not (folder / "fir.json").is_file():
-            raise BikeoptInputError("fir", fir, "a folder written by 'bikeopt fir'")
-    return folder
+    def _fit_run(self, fir, products, entry, channels, rate) -> FitRun:
+        data = self.measured(entry["run_id"], channels, products, rate)
+        return FitRun(entry["run_id"], data["w"], {c: data[c] for c in channels if c in data})
 
 
-def own_outputs(spec: DataSpec, run_id: str, rate: float) -> dict:
-    """A rider's own filtered IRFs convolved with its run's ``w``, resampled to ``rate``."""
-    from bikeopt.data import resample
-    from bikeopt.nonparametric import nonparametric_output
+@dataclass(frozen=True, eq=False)
+class GivenRuns:
+    """Runs already in memory (simulations, tests, bootstrap replicates).
 
-    run = cached_dataset(spec.dataset).select(run_id=run_id).runs[0]
-    with np.load(fir_folder(spec.dataset, spec.fir) / "irfs.npz") as arrays:
-        prefix = f"filtered/{run_id}/"
-        irfs = {k[len(prefix):]: arrays[k] for k in arrays.files if k.startswith(prefix)}
-    outs = nonparametric_output(irfs, run["w"], run.sample_rate)
-    names = ["w", *outs]
-    stacked = resample(np.vstack([run["w"]] + [outs[o] for o in outs]), run.sample_rate, rate,
-                       axis=1)
-    return dict(zip(names, stacked, strict=True))
+    Attributes
+    ----------
+    runs : tuple of FitRun
+        On the fit's time grid.
+    label : str
+        What they are, for results.
+    source : str
+        ``measured``, ``nonparametric`` or ``simulated``: what the targets are.
+    recorded : str
+        The digest of runs no longer in memory (a problem read back from a result).
+    """
+
+    runs: tuple = field(default=())
+    label: str = "given runs"
+    source: str = "simulated"
+    recorded: str = ""
+
+    def describe(self) -> str:
+        """One line for tables and reports."""
+        return f"{self.label} ({len(self.runs)} runs, {self.source} targets)"
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of every run's disturbance and targets."""
+        if not self.runs and self.recorded:
+            return self.recorded
+        h = hashlib.sha256()
+        for r in self.runs:
+            h.update(r.run_id.encode())
+            for name in ("w", *sorted(r.targets)):
+                h.update(name.encode())
+                h.update(np.ascontiguousarray(r.w if name == "w" else r.targets[name],
+                                              dtype=float).tobytes())
+        return h.hexdigest()
+
+    def to_dict(self) -> dict:
+        """Label, source, run ids and digest (the arrays themselves are not stored)."""
+        return {"source": "given", "label": self.label, "targets": self.source,
+                "runs": [r.run_id for r in self.runs], "digest": self.digest}
+
+    def prepare(self) -> None:
+        """Nothing to prepare."""
+        return None
+
+    def load(self, speed: float, channels, products=None, rate: float = 200.0):
+        """The runs as given, with the provenance of :meth:`Experiment.load`.
+
+        Parameters
+        ----------
+        speed : float
+            Unused (the runs are the problem's).
+        channels : sequence of str
+            Unused.
+        products : None
+        rate : float
+            [Hz].
+
+        Returns
+        -------
+        runs : list of FitRun
+        info : dict
+        """
+        return list(self.runs), {"source": self.source, "label": self.label,
+                                 "runs": [r.run_id for r in self.runs],
+                                 "sample_rate": float(rate), "digest": self.digest}
 
 
-def measured_signals(spec: DataSpec, run_id: str, rate: float, channels) -> dict:
-    """The run's measured signals at ``rate`` (for figures of measured against model)."""
-    from bikeopt.data import resample
-
-    run = cached_dataset(spec.dataset).select(run_id=run_id).runs[0]
-    names = [c for c in channels if c in run.signals]
-    stacked = resample(np.vstack([run[c] for c in names]), run.sample_rate, rate, axis=1)
-    return dict(zip(names, stacked, strict=True))
+EXPERIMENTS = {"nonparametric": NonparametricOutputs, "measured": MeasuredSignals}
+"""Experiment classes by source name (for :func:`experiment_from_dict`)."""
 
 
-def fit_runs(spec: DataSpec, speed: float, channels) -> tuple[list[FitRun], dict]:
-    """The runs of ``spec`` at ``speed`` with their targets for ``channels``.
+def experiment_from_dict(data: dict):
+    """The inverse of ``to_dict`` (in-memory runs come back without their arrays).
+
+    Parameters
+    ----------
+    data : dict
 
     Returns
     -------
-    runs : list of FitRun
-        On the 200 Hz grid of the fits.
-    info : dict
-        Rider, run ids, dataset and sample rate (for the result's provenance).
+    Experiment or GivenRuns
     """
-    summary, rate, outputs = fir_results(spec.dataset, spec.fir)
-    rider = spec.rider
-    if rider == "median":
-        group = next((g for g in summary["groups"] if g["subset"] == spec.subset
-                      and g["condition"] == spec.condition), None)
-        if group is None:
-            raise BikeoptInputError("data", f"{spec.subset}/{spec.condition}",
-                                    "a subset and condition present in the dataset")
-        rider = group["median_rider"]
-    own = spec.rider != "median"
-    chosen = [r for r in summary["runs"] if r["rider"] == rider
-              and (own or r["subset"] == spec.subset)
-              and r["condition"] == spec.condition and abs(r["speed"] - speed) < 0.05]
-    if not chosen:
-        speeds = sorted({r["speed"] for r in summary["runs"] if r["rider"] == rider})
-        raise BikeoptInputError("speed", speed, f"one of the speeds of rider {rider}: {speeds}")
-    runs = []
-    if spec.source == "nonparametric":
-        for r in chosen:
-            data = own_outputs(spec, r["run_id"], rate) if own else outputs.get(r["run_id"])
-            if data is None:
-                continue
-            runs.append(FitRun(r["run_id"], np.asarray(data["w"]),
-                               {c: np.asarray(data[c]) for c in channels if c in data},
-                               measured_signals(spec, r["run_id"], rate, channels)))
-    else:
-        dataset = cached_dataset(spec.dataset).resampled(rate)
-        for r in chosen:
-            run = dataset.select(run_id=r["run_id"]).runs[0]
-            runs.append(FitRun(r["run_id"], np.asarray(run["w"]),
-                               {c: np.asarray(run[c]) for c in channels}))
-    if not runs:
-        raise BikeoptInputError("runs", [r["run_id"] for r in chosen],
-                                "at least one run with non-parametric outputs")
-    info = {"dataset": spec.dataset, "rider": rider, "runs": [r.run_id for r in runs],
-            "sample_rate": rate, "source": spec.source, "subset": spec.subset,
-            "condition": spec.condition}
-    return runs, info
+    data = dict(data)
+    source = data.pop("source")
+    if source == "given":
+        return GivenRuns(runs=(), label=data.get("label", "given runs"),
+                         source=data.get("targets", "simulated"), recorded=data.get("digest", ""))
+    if source not in EXPERIMENTS:
+        raise BikeoptInputError("data source", source, f"one of {sorted(EXPERIMENTS)} or "
+                                "'given'")
+    return EXPERIMENTS[source](**data)

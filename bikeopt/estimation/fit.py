@@ -11,14 +11,34 @@ from bikeopt.estimation.cost import GrayBoxCost
 from bikeopt.estimation.multistart import bounds, multistart
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.result import FitResult, versions
+from bikeopt.estimation.settings import FitSettings
 from bikeopt.estimation.uncertainty import covariances
 
 COST_ATOL = 1e-14
 """Absolute slack when counting starts at the best cost (noise-free optima are ~1e-16)."""
 
+VAF_CHANNELS = ("phi", "delta", "psi")
+"""Outputs whose VAF every result reports (thesis Tables 3.2-3.4)."""
+
 
 def vaf_energy(runs, outputs, names, channel) -> float:
-    """Eq. 3.13 in percent over all runs: ``1 - sum (y - yhat)^2 / sum y^2``."""
+    """Eq. 3.13 in percent over all runs: ``1 - sum (y - yhat)^2 / sum y^2``.
+
+    Parameters
+    ----------
+    runs : sequence of FitRun
+        Targets.
+    outputs : sequence of ndarray, shape (N, n_outputs)
+        Simulated outputs of each run.
+    names : sequence of str
+        Output names (columns of ``outputs``).
+    channel : str
+
+    Returns
+    -------
+    float
+        NaN when the channel is not simulated or has no target.
+    """
     if channel not in names:
         return float("nan")
     col = names.index(channel)
@@ -32,64 +52,94 @@ def vaf_energy(runs, outputs, names, channel) -> float:
     return 100.0 * (1.0 - num / den) if den > 0 else float("nan")
 
 
-def summarize(problem: IdentificationProblem, cost: GrayBoxCost, records, rejected: int,
-              data_info: dict, seconds: float, provenance: dict | None = None) -> FitResult:
-    """Turn start records into a :class:`FitResult` (uncertainty at the best start)."""
-    rider = cost.loop.rider
-    ok = [r for r in records if r.status == "converged"]
-    nan = {g: float("nan") for g in cost.free}
-    base = dict(problem=problem.to_dict(), fixed=rider.fixed_gains,
-                units=rider.units(), starts=tuple(asdict(r) for r in records),
-                n_converged=len(ok), rejected_starts=rejected,
-                provenance={**(provenance or {}), "seed": problem.seed, "versions": versions()})
-    if not ok:
-        return FitResult(estimates=nan, cost=float("nan"), cv_thesis=nan, cv_asymptotic=nan,
-                         std_asymptotic=nan, std_thesis=nan, at_bound=(), n_at_best=0,
-                         vaf={c: float("nan") for c in ("phi", "delta", "psi")},
-                         diagnostics={"wall_seconds": seconds, "data": data_info,
-                                      "evaluations": dict(cost.evaluations)}, **base)
-    best = min(ok, key=lambda r: r.cost)
-    theta = np.array(best.x)
-    n_at_best = sum(abs(r.cost - best.cost) <= problem.tolerance * abs(best.cost) + COST_ATOL
-                    for r in ok)
-    lower, upper = bounds(cost)
-    H = cost.hessian(theta)
-    n_terms = sum(1 for t in cost.terms if t.weight > 0)
-    unc = covariances(cost.free, theta, cost.value(theta), H, n_terms * cost.n_samples,
-                      lower, upper)
-    outputs = cost.outputs(theta)
-    names = cost.loop.output_names
-    vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in ("phi", "delta", "psi")}
-    return FitResult(
-        estimates=dict(zip(cost.free, map(float, theta), strict=True)), cost=float(best.cost),
-        cv_thesis=unc.cv_thesis, cv_asymptotic=unc.cv_asymptotic,
-        std_asymptotic=unc.std_asymptotic, std_thesis=unc.std_thesis, at_bound=unc.at_bound,
-        vaf=vaf, n_at_best=int(n_at_best),
-        diagnostics={"wall_seconds": seconds, "hessian_condition": unc.hessian_condition,
-                     "evaluations": dict(cost.evaluations), "data": data_info,
-                     "n_residuals": n_terms * cost.n_samples},
-        **base)
-
-
-def fit(problem: IdentificationProblem, progress=None, provenance: dict | None = None,
-        cost: GrayBoxCost | None = None) -> FitResult:
-    """Fit ``problem`` by IPOPT from ``problem.starts`` seeded space-filling stable starts.
+def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayBoxCost, records,
+              rejected: int, data_info: dict, seconds: float,
+              provenance: dict | None = None) -> FitResult:
+    """Turn start records into a :class:`FitResult` (uncertainty at the best start).
 
     Parameters
     ----------
     problem : IdentificationProblem
+    settings : FitSettings
+    cost : GrayBoxCost
+    records : sequence of StartRecord
+    rejected : int
+        Unstable candidate starts set aside.
+    data_info : dict
+        Provenance of the data.
+    seconds : float
+        Wall time of the fit [s].
+    provenance : dict, optional
+
+    Returns
+    -------
+    FitResult
+    """
+    rider = cost.loop.rider
+    ok = [r for r in records if r.status == "converged"]
+    nan = {g: float("nan") for g in cost.free}
+    base = dict(problem=problem, settings=settings, fixed=rider.fixed_gains,
+                units=rider.units(), starts=tuple(asdict(r) for r in records),
+                n_converged=len(ok), rejected_starts=rejected,
+                provenance={**(provenance or {}), "seed": settings.seed, "versions": versions()})
+    diagnostics = {"wall_seconds": seconds, "evaluations": dict(cost.evaluations),
+                   "data": data_info}
+    if not ok:
+        return FitResult(estimates=nan, cost=float("nan"), cv_thesis=nan, cv_asymptotic=nan,
+                         std_asymptotic=nan, std_thesis=nan, at_bound=(), n_at_best=0,
+                         vaf={c: float("nan") for c in VAF_CHANNELS}, diagnostics=diagnostics,
+                         **base)
+    best = min(ok, key=lambda r: r.cost)
+    theta = np.array(best.x)
+    n_at_best = sum(abs(r.cost - best.cost) <= settings.tolerance * abs(best.cost) + COST_ATOL
+                    for r in ok)
+    lower, upper = bounds(cost)
+    n_terms = sum(1 for t in cost.terms if t.weight > 0)
+    unc = covariances(cost.free, theta, cost.value(theta), cost.hessian(theta),
+                      n_terms * cost.n_samples, lower, upper)
+    outputs = cost.outputs(theta)
+    names = cost.loop.output_names
+    vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}
+    diagnostics.update(hessian_condition=unc.hessian_condition,
+                       n_residuals=n_terms * cost.n_samples)
+    return FitResult(
+        estimates=dict(zip(cost.free, map(float, theta), strict=True)), cost=float(best.cost),
+        cv_thesis=unc.cv_thesis, cv_asymptotic=unc.cv_asymptotic,
+        std_asymptotic=unc.std_asymptotic, std_thesis=unc.std_thesis, at_bound=unc.at_bound,
+        vaf=vaf, n_at_best=int(n_at_best), diagnostics=diagnostics, **base)
+
+
+def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, progress=None,
+        provenance: dict | None = None, cost: GrayBoxCost | None = None,
+        products=None) -> FitResult:
+    """Fit ``problem`` by IPOPT from ``settings.starts`` seeded space-filling stable starts.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+    settings : FitSettings, optional
+        Default ``FitSettings()`` (16 starts, seed 0).
     progress : callable, optional
         Called with each :class:`StartRecord` as it finishes.
     provenance : dict, optional
         Extra provenance (problem file, hash) stored in the result.
     cost : GrayBoxCost, optional
-        A prebuilt cost (default: built from the problem's data).
+        A prebuilt cost of this problem (default: built from the problem's data).
+    products : DataProducts, optional
+        The problem's prepared data (see :meth:`Experiment.prepare`).
+
+    Returns
+    -------
+    FitResult
     """
+    settings = settings or FitSettings()
     t0 = time.perf_counter()
     if cost is None:
-        cost, info = problem.build()
+        cost, info = problem.build(products)
     else:
         info = {"source": "given"}
-    records, rejected = multistart(cost, problem.starts, problem.seed, progress=progress)
-    return summarize(problem, cost, records, rejected, info, time.perf_counter() - t0,
-                     provenance)
+    records, rejected = multistart(cost, settings.starts, settings.seed,
+                                   ipopt_options=dict(settings.ipopt) or None,
+                                   progress=progress, max_rounds=settings.max_rounds)
+    return summarize(problem, settings, cost, records, rejected, info,
+                     time.perf_counter() - t0, provenance)

@@ -136,13 +136,31 @@ def bounds(cost: GrayBoxCost):
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
-def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, progress=None):
+def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, progress=None,
+               max_rounds: int = 200):
     """Solve from ``n_starts`` stable starts; returns the records and the rejected count.
 
     The starts are solved in order of their initial cost, so the most promising ones come
     first (what a time-to-best-cost comparison measures); the set itself does not change.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+    n_starts : int
+    seed : int
+    ipopt_options : dict, optional
+        Options overriding :func:`bikeopt.estimation.ipopt.solve`'s defaults.
+    progress : callable, optional
+        Called with each :class:`StartRecord` as it finishes.
+    max_rounds : int
+        Latin-hypercube rounds tried when drawing stable starts.
+
+    Returns
+    -------
+    records : list of StartRecord
+    rejected : int
     """
-    starts, rejected = draw_starts(cost, n_starts, seed)
+    starts, rejected = draw_starts(cost, n_starts, seed, max_rounds)
     if len(starts):
         initial = np.array([cost.value(x) for x in starts])
         starts = starts[np.argsort(np.where(np.isfinite(initial), initial, np.inf),

@@ -1,39 +1,49 @@
-"""Identification problems: everything needed to reproduce a gray-box fit, in one frozen object.
+"""Identification problems: everything needed to reproduce a gray-box fit, as objects.
 
-Problems live as plain Python files in ``problems/`` with a factory function ``problem(**kw)``
-returning an :class:`IdentificationProblem`; the file may also define ``GRID`` (a dict of
-keyword -> values, expanded by ``bikeopt run`` into one fit per combination). Loading a file does
-no work beyond defining its functions.
+An :class:`IdentificationProblem` states the method of a fit the way a method section does:
+the plant (a :class:`~bikeopt.model.bicycle.BicycleModel` at a speed), the neuromuscular
+filter, the rider model (its delays, internal model, removed pathways, bounds and start boxes),
+the data (an experiment of :mod:`bikeopt.estimation.experiment`) and the cost as explicit terms
+labelled with their equation. How to solve it (starts, seed, tolerances, IPOPT options) is a
+separate :class:`~bikeopt.estimation.settings.FitSettings`, passed to
+:func:`~bikeopt.estimation.fit.fit`. Problems are frozen, picklable (they travel to worker
+processes) and round-trip through :meth:`IdentificationProblem.to_dict` /
+:meth:`IdentificationProblem.from_dict` (results keep the problem they came from).
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import itertools
+import math
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 
-from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation.cost import LATERAL_COST, STEERING_COST, CostTerm, GrayBoxCost
-from bikeopt.estimation.experiment import DataSpec, fit_runs
+from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.estimation.cost import CostTerm, GrayBoxCost
+from bikeopt.estimation.experiment import (
+    Experiment,
+    GivenRuns,
+    MeasuredSignals,
+    NonparametricOutputs,
+    experiment_from_dict,
+)
 from bikeopt.loop.closedloop import ClosedLoop
-from bikeopt.model import bicycle, riders
+from bikeopt.model.bicycle import BicycleModel
+from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.riders import RiderModel
 
-CONDITIONS = {
-    "haptics-on": "haptics on with T_delta feedback",
-    "no-torque-feedback": "haptics on without T_delta feedback (K_Tdelta fixed at 0)",
-    "haptics-off": "haptics off with T_delta feedback, internal model left haptics on",
-    "steering": "steering perturbation (chapter 4)",
+ESTIMATORS = {
+    "thesis": "effort-regularised output error on the non-parametric outputs "
+              "(thesis eq. 3.12 / 4.1)",
+    "oe-nonparametric": "output error on the non-parametric outputs, no effort term",
+    "oe-measured": "output error on the measured signals of the rider's runs, no effort term",
 }
-"""Model conditions of thesis 3.2.3 (and chapter 4)."""
+"""The estimators bikeopt offers side by side (docs/estimators.md): name -> description."""
 
+TARGET_CHANNELS = ("phi", "delta", "psi", "T_delta")
+"""Outputs loaded as targets: the fitted ones and those only reported as VAFs."""
 
-NO_TORQUE_START_BOX = (("K_phidot", -60.0, 0.0), ("K_deltadot", 0.0, 10.0),
-                      ("K_phi", -80.0, 0.0), ("K_delta", 0.0, 20.0), ("K_psi", -60.0, 0.0))
-"""Without torque feedback only small gains stabilise the loop (thesis Tables 3.2-3.4 report
-|K| below 50 there); starts are drawn from this box so that enough of them are stable."""
+SPEED_RANGE = (0.5, 15.0)
+"""Speeds a problem may have [m/s]: the linear Whipple-Carvallo model describes upright
+rolling; the thesis's experiments span 2.5-5.7 m/s."""
 
 
 @dataclass(frozen=True)
@@ -43,175 +53,210 @@ class IdentificationProblem:
     Attributes
     ----------
     name : str
-        Label, e.g. ``vdrop/haptics-on/2.8``.
-    model : str
-        Rider model kind (see :data:`bikeopt.model.riders.KINDS`).
-    condition : str
-        Model condition, a key of :data:`CONDITIONS`.
+        Label, e.g. ``vdrop/haptics-on/2.8`` (also the file name of its result).
+    plant : BicycleModel
+        The bicycle the rider controls (for example the haptics-off steer-by-wire bicycle).
     speed : float
         Forward speed [m/s].
-    fixed : tuple of (str, float)
-        Gains held fixed (a removed pathway is a gain fixed at 0).
+    rider : RiderModel
+        Rider model: gains (free and fixed: a removed pathway is a gain fixed at 0), sensory
+        delays, internal model of its predictor, bounds and start boxes.
     cost : tuple of CostTerm
-        Cost terms with weights and scales (eq. 3.12 or 4.1 by default).
-    data : DataSpec
-        Which data is fitted.
-    starts : int
-        Number of IPOPT starts.
-    seed : int
-        Seed of the space-filling starts.
-    tolerance : float
-        Relative cost tolerance for counting starts that reached the best cost.
+        The cost's terms, weights and scales, each labelled with its equation.
+    data : Experiment or GivenRuns
+        What is fitted.
+    neuromuscular : NeuromuscularParameters
+        The activation filter of eq. 3.10-3.11.
     dt : float
-        Time step [s].
-    start_box : tuple of (str, float, float)
-        Boxes for the space-filling starts that replace the rider model's defaults.
+        Time step of the loop and of the fitted data [s].
+    condition : str
+        Label of the model condition (tables group by it), e.g. ``no-torque-feedback``.
     description : str
+        What the problem is, for reports.
+    published : tuple of (str, float)
+        Published estimates to compare with (gain, value), e.g. from thesis Table 3.4.
     """
 
     name: str
-    model: str
-    condition: str
+    plant: BicycleModel
     speed: float
-    fixed: tuple = ()
-    cost: tuple = LATERAL_COST
-    data: DataSpec = field(default_factory=DataSpec)
-    starts: int = 16
-    seed: int = 0
-    tolerance: float = 1e-6
+    rider: RiderModel
+    cost: tuple
+    data: object
+    neuromuscular: NeuromuscularParameters = field(default_factory=schwab2013)
     dt: float = 0.005
-    start_box: tuple = ()
+    condition: str = ""
     description: str = ""
+    published: tuple = ()
 
     def __post_init__(self):
-        if self.condition not in CONDITIONS:
-            raise BikeoptInputError("condition", self.condition, f"one of {sorted(CONDITIONS)}",
+        where = f"problem {self.name!r}" if isinstance(self.name, str) else "problem"
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise BikeoptInputError("name", self.name, "a non-empty label", "problem")
+        for label, cls in (("plant", BicycleModel), ("rider", RiderModel),
+                           ("neuromuscular", NeuromuscularParameters)):
+            if not isinstance(getattr(self, label), cls):
+                raise BikeoptInputError(label, type(getattr(self, label)).__name__,
+                                        f"a {cls.__name__}", where)
+        if not isinstance(self.data, (Experiment, GivenRuns)):
+            raise BikeoptInputError("data", type(self.data).__name__, "an experiment "
+                                    "(NonparametricOutputs, MeasuredSignals or GivenRuns)", where)
+        speed = require_positive("speed", self.speed, where)
+        if not SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]:
+            raise BikeoptInputError("speed", self.speed, f"a speed in [{SPEED_RANGE[0]:g}, "
+                                    f"{SPEED_RANGE[1]:g}] m/s", where)
+        require_positive("dt", self.dt, where)
+        cost = tuple(self.cost)
+        if not cost or not all(isinstance(t, CostTerm) for t in cost):
+            raise BikeoptInputError("cost", self.cost, "one or more CostTerm", where)
+        if not any(t.kind == "fit" and t.weight > 0 for t in cost):
+            raise BikeoptInputError("cost", [t.describe() for t in cost], "at least one fit "
+                                    "term with a weight > 0", where)
+        if not self.rider.free_gains:
+            raise BikeoptInputError("rider", f"{self.rider.kind} with every gain fixed",
+                                    "at least one free gain to estimate", where)
+        object.__setattr__(self, "speed", speed)
+        object.__setattr__(self, "cost", cost)
+        object.__setattr__(self, "published", tuple((str(g), float(v))
+                                                    for g, v in self.published))
+
+    @property
+    def model(self) -> str:
+        """The rider model's kind (``vdrop``, ``zero-delay``, ...)."""
+        return self.rider.kind
+
+    @property
+    def estimator(self) -> str:
+        """Which estimator this problem is (a key of :data:`ESTIMATORS`, or ``custom``).
+
+        ``thesis``: non-parametric targets with an effort term; ``oe-nonparametric`` and
+        ``oe-measured``: output error without one.
+        """
+        effort = any(t.kind == "effort" and t.weight > 0 for t in self.cost)
+        source = self.data.source
+        if source == "nonparametric":
+            return "thesis" if effort else "oe-nonparametric"
+        if source in ("measured", "simulated") and not effort:
+            return "oe-measured"
+        return "custom"
+
+    def with_estimator(self, name: str) -> IdentificationProblem:
+        """This problem as another estimator of :data:`ESTIMATORS`, on the same runs.
+
+        ``thesis`` needs a problem that has its effort term; the output-error estimators drop
+        it, and ``oe-measured`` fits the measured signals of the same runs. The name gets the
+        estimator appended unless it is the problem's own.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        IdentificationProblem
+        """
+        if name not in ESTIMATORS:
+            raise BikeoptInputError("estimator", name, f"one of {sorted(ESTIMATORS)}",
                                     self.name)
-        if self.starts < 1:
-            raise BikeoptInputError("starts", self.starts, "at least 1", self.name)
-        object.__setattr__(self, "cost", tuple(self.cost))
-        object.__setattr__(self, "fixed", tuple((str(k), float(v)) for k, v in self.fixed))
-        object.__setattr__(self, "start_box", tuple((str(g), float(lo), float(hi))
-                                                    for g, lo, hi in self.start_box))
+        if name == self.estimator:
+            return self
+        if not isinstance(self.data, Experiment):
+            raise BikeoptInputError("estimator", name, "a problem on a dataset (given runs "
+                                    "have no other signals)", self.name)
+        if name == "thesis":
+            raise BikeoptInputError("estimator", name, f"a problem defined with its effort "
+                                    f"term (this one is {self.estimator})", self.name)
+        kind = NonparametricOutputs if name == "oe-nonparametric" else MeasuredSignals
+        fields = {k: getattr(self.data, k) for k in ("dataset", "subset", "condition", "rider",
+                                                     "fir")}
+        return replace(self, name=f"{self.name}/{name}", data=kind(**fields),
+                       cost=tuple(t for t in self.cost if t.kind != "effort"))
 
     def with_changes(self, **changes) -> IdentificationProblem:
+        """A copy with some fields replaced (validated again).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value.
+
+        Returns
+        -------
+        IdentificationProblem
+        """
         return replace(self, **changes)
 
-    def bicycle(self):
-        """The plant of the condition."""
-        if self.condition == "steering":
-            return bicycle.steering_perturbation()
-        return bicycle.steer_by_wire("off" if self.condition == "haptics-off" else "on")
-
-    def rider(self) -> RiderModel:
-        """The rider model with the condition's fixed gains and internal model."""
-        rider = riders.model(self.model)
-        if self.condition == "no-torque-feedback":
-            rider = rider.without("K_Tdelta")
-        if self.condition == "haptics-off" and rider.predictor:
-            rider = rider.with_internal_model(bicycle.steer_by_wire("on"))
-        if self.fixed:
-            rider = rider.fix(**dict(self.fixed))
-        box = dict((g, (lo, hi)) for g, lo, hi in NO_TORQUE_START_BOX
-                   if self.condition == "no-torque-feedback")
-        box.update((g, (lo, hi)) for g, lo, hi in self.start_box)
-        if box:
-            rider = replace(rider, start_box=tuple(
-                (g, *box.get(g, (lo, hi))) for g, lo, hi in rider.start_box))
-        return rider
-
     def loop(self) -> ClosedLoop:
-        return ClosedLoop(self.bicycle(), self.speed, self.rider(), dt=self.dt)
+        """The rider-bicycle loop of this problem."""
+        return ClosedLoop(self.plant, self.speed, self.rider, neuromuscular=self.neuromuscular,
+                          dt=self.dt)
 
-    def build(self):
-        """``(cost, data_info)``: the :class:`GrayBoxCost` on this problem's data."""
+    def build(self, products=None) -> tuple[GrayBoxCost, dict]:
+        """The :class:`GrayBoxCost` on this problem's data, and the data's provenance.
+
+        Parameters
+        ----------
+        products : DataProducts, optional
+            The experiment's prepared data (prepared now if not given).
+
+        Returns
+        -------
+        cost : GrayBoxCost
+        info : dict
+        """
         loop = self.loop()
-        # Every orientation output is loaded: the fitted ones and those only reported as VAFs.
-        channels = ("phi", "delta", "psi", "T_delta")
-        runs, info = fit_runs(self.data, self.speed, channels)
-        if abs(info["sample_rate"] * self.dt - 1.0) > 1e-9:
-            raise BikeoptInputError("data sample rate", info["sample_rate"],
-                                    f"{1 / self.dt:g} Hz (the loop's time step)", self.name)
+        channels = tuple(c for c in TARGET_CHANNELS if c in loop.output_names)
+        runs, info = self.data.load(self.speed, channels, products, rate=1.0 / self.dt)
         return GrayBoxCost(loop, runs, self.cost, loop.rider.free_gains), info
 
-    def cost_function(self) -> GrayBoxCost:
-        return self.build()[0]
-
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["cost"] = [asdict(t) for t in self.cost]
-        return d
+        """Everything that defines the problem, JSON-ready."""
+        return {"name": self.name, "model": self.model, "estimator": self.estimator,
+                "condition": self.condition, "speed": self.speed, "dt": self.dt,
+                "plant": self.plant.to_dict(), "rider": self.rider.to_dict(),
+                "neuromuscular": asdict(self.neuromuscular),
+                "cost": [asdict(t) for t in self.cost], "data": self.data.to_dict(),
+                "description": self.description, "published": [list(p) for p in self.published]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> IdentificationProblem:
+        """The inverse of :meth:`to_dict` (in-memory data come back without their arrays).
+
+        Parameters
+        ----------
+        data : dict
+
+        Returns
+        -------
+        IdentificationProblem
+        """
+        return cls(name=data["name"], plant=BicycleModel.from_dict(data["plant"]),
+                   speed=data["speed"], rider=RiderModel.from_dict(data["rider"]),
+                   cost=tuple(CostTerm(**t) for t in data["cost"]),
+                   data=experiment_from_dict(data["data"]),
+                   neuromuscular=NeuromuscularParameters(**data["neuromuscular"]),
+                   dt=data["dt"], condition=data.get("condition", ""),
+                   description=data.get("description", ""),
+                   published=tuple(tuple(p) for p in data.get("published", ())))
+
+    def describe(self) -> list[str]:
+        """The method, line by line (for ``bikeopt run`` and reports)."""
+        rider = self.rider
+        fixed = ", ".join(f"{g} = {v:g}" for g, v in rider.fixed) or "none"
+        lines = [f"{self.name}: {self.description}".rstrip(": "),
+                 f"  plant: {self.plant.name} at {self.speed:g} m/s",
+                 f"  rider: {rider.kind}, delays "
+                 + ", ".join(f"{c} {1000 * d:g} ms" for c, d in rider.delays.as_dict().items())
+                 + (f", internal model {rider.internal_model.name}"
+                    if rider.predictor and rider.internal_model is not None else ""),
+                 f"  fixed gains: {fixed}",
+                 "  bounds: " + ", ".join(f"{g} in [{_b(lo)}, {_b(hi)}]"
+                                          for g, lo, hi in rider.bounds if g in rider.free_gains),
+                 f"  data: {self.data.describe()}",
+                 f"  estimator: {self.estimator} ({ESTIMATORS.get(self.estimator, 'custom')})",
+                 "  cost: V_N = 1/N sum_k [" + " + ".join(t.describe() for t in self.cost) + "]"]
+        return lines
 
 
-def lateral(model: str, condition: str, speed: float, **kw) -> IdentificationProblem:
-    """A chapter-3 problem with the cost of eq. 3.12."""
-    return IdentificationProblem(name=f"{model}/{condition}/{speed:g}", model=model,
-                                 condition=condition, speed=speed, **kw)
-
-
-def steering(rider: str, speed: float, **kw) -> IdentificationProblem:
-    """A chapter-4 cocontraction fit to one rider (cost of eq. 4.1)."""
-    kw.setdefault("data", DataSpec(dataset="default:steering", rider=rider))
-    return IdentificationProblem(name=f"cocontraction/{rider}/{speed:g}", model="cocontraction",
-                                 condition="steering", speed=speed, cost=STEERING_COST, **kw)
-
-
-def effort_free(terms) -> tuple:
-    """The cost terms with the torque-effort weight set to 0 (for recovery checks)."""
-    return tuple(replace(t, weight=0.0) if t.kind == "effort" else t for t in terms)
-
-
-@dataclass(frozen=True)
-class ProblemFile:
-    """A loaded ``problems/*.py`` file.
-
-    Attributes
-    ----------
-    path : Path
-    sha256 : str
-        Hash of the file's text (recorded in every result).
-    factory : callable
-        ``problem(**kw) -> IdentificationProblem``.
-    grid : dict
-        Keyword -> values; the file's ``GRID`` (empty if none).
-    """
-
-    path: Path
-    sha256: str
-    factory: object
-    grid: dict
-
-    def problems(self, **overrides) -> list[IdentificationProblem]:
-        """One problem per grid point; an override replaces that keyword's grid values."""
-        grid = dict(self.grid)
-        for key, value in overrides.items():
-            grid[key] = value if isinstance(value, (list, tuple)) else [value]
-        keys = list(grid)
-        combos = itertools.product(*(grid[k] for k in keys)) if keys else [()]
-        return [self.factory(**dict(zip(keys, c, strict=True))) for c in combos]
-
-
-def load_problem_file(path) -> ProblemFile:
-    """Import a problem file (its module only defines functions and constants)."""
-    path = Path(path)
-    if not path.is_file():
-        raise BikeoptInputError("PROBLEM", str(path), "an existing problems/*.py file")
-    text = path.read_bytes()
-    name = "bikeopt_problem_" + hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:8]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    factory = getattr(module, "problem", None)
-    if not callable(factory):
-        raise BikeoptInputError("PROBLEM", str(path), "a file defining problem(**kw)")
-    return ProblemFile(path=path, sha256=hashlib.sha256(text).hexdigest(), factory=factory,
-                       grid=dict(getattr(module, "GRID", {})))
-
-
-def load_problem(path, **overrides) -> IdentificationProblem:
-    """The single problem of a file (the first grid point after ``overrides``)."""
-    return load_problem_file(path).problems(**overrides)[0]
-
-
-__all__ = ["CONDITIONS", "CostTerm", "DataSpec", "IdentificationProblem", "ProblemFile",
-           "effort_free", "lateral", "load_problem", "load_problem_file", "steering"]
+def _b(v: float) -> str:
+    return f"{v:g}" if math.isfinite(v) else ("-inf" if v < 0 else "inf")

@@ -1,4 +1,4 @@
-"""The frozen result of a gray-box fit, with JSON round trip and provenance."""
+"""The frozen result of a gray-box fit, with its problem, JSON round trip and provenance."""
 
 from __future__ import annotations
 
@@ -7,63 +7,92 @@ import math
 import platform
 from dataclasses import asdict, dataclass, field
 
+import casadi
+import numpy
+import scipy
+
+from bikeopt import __version__
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.problem import IdentificationProblem
+from bikeopt.estimation.settings import FitSettings
 from bikeopt.io import write_json
+
+NAN_FIELDS = ("cv_thesis", "cv_asymptotic", "std_asymptotic", "std_thesis", "vaf")
+"""Fields whose values may be NaN (stored as null in JSON)."""
 
 
 def versions() -> dict:
     """Versions of bikeopt and the libraries that shape its numbers."""
-    import casadi
-    import numpy
-    import scipy
-
-    from bikeopt import __version__
-
     return {"bikeopt": __version__, "casadi": casadi.__version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}
 
 
-def _clean(obj):
-    """JSON-safe: NaN and infinities become None."""
+def clean(obj):
+    """JSON-safe copy of ``obj``: NaN and infinities become None, tuples lists.
+
+    Parameters
+    ----------
+    obj : object
+
+    Returns
+    -------
+    object
+    """
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
+        return {k: clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [clean(v) for v in obj]
     return obj
 
 
 @dataclass(frozen=True)
 class FitResult:
-    """What a fit found.
+    """What a fit found, with the problem and settings that made it.
 
     Attributes
     ----------
-    problem : dict
-        The :class:`IdentificationProblem` as a dict (everything needed to rerun it).
+    problem : IdentificationProblem
+        The problem fitted (everything needed to rerun it).
+    settings : FitSettings
+        How it was solved.
     estimates : dict
         Free gains at the best start, by name (units in :attr:`units`).
     fixed : dict
         Gains held fixed.
     units : dict
+        Unit of every gain.
     cost : float
         ``V_N`` at the estimate.
     cv_thesis : dict
         Eq. 3.16 with the covariance of eq. 3.14, by gain (NaN for gains at a bound).
-    cv_asymptotic, std_asymptotic, std_thesis : dict
+    cv_asymptotic : dict
+        CVs of the white-noise asymptotic covariance ``2 V_N / (m - p) H^-1``.
+    std_asymptotic : dict
+        Standard deviations of that covariance.
+    std_thesis : dict
+        Standard deviations of eq. 3.14's covariance.
     at_bound : tuple of str
+        Gains at one of their bounds.
     vaf : dict
         Energy-form VAF (eq. 3.13) [%] of ``phi``, ``delta``, ``psi`` against the fitted data.
     starts : tuple of dict
         One record per start (see :class:`~bikeopt.estimation.multistart.StartRecord`).
-    n_converged, n_at_best, rejected_starts : int
+    n_converged : int
+        Starts that converged to a stable loop.
+    n_at_best : int
+        Starts within the tolerance of the best cost.
+    rejected_starts : int
+        Candidate starts set aside because their loop was unstable.
     diagnostics : dict
         Cost evaluations, wall time, Hessian condition, data provenance.
     provenance : dict
         Versions, seed, problem file and hash.
     """
 
-    problem: dict
+    problem: IdentificationProblem
+    settings: FitSettings
     estimates: dict
     fixed: dict
     units: dict
@@ -83,25 +112,72 @@ class FitResult:
 
     @property
     def succeeded(self) -> bool:
+        """Whether at least one start converged."""
         return self.n_converged > 0
 
+    @property
+    def estimator(self) -> str:
+        """The problem's estimator (see :data:`bikeopt.estimation.problem.ESTIMATORS`)."""
+        return self.problem.estimator
+
     def to_dict(self) -> dict:
-        return _clean(asdict(self))
+        """Every field, JSON-ready (the problem and settings as dicts)."""
+        data = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        data["problem"] = self.problem.to_dict()
+        data["settings"] = self.settings.to_dict()
+        data["starts"] = [asdict(s) if hasattr(s, "__dataclass_fields__") else s
+                          for s in self.starts]
+        return clean(data)
 
     def save(self, path):
-        """Write the result as JSON, atomically."""
+        """Write the result as JSON, atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
         return write_json(path, self.to_dict())
 
     @classmethod
-    def load(cls, path) -> FitResult:
-        data = json.loads(open(path).read())
+    def from_dict(cls, data: dict) -> FitResult:
+        """The inverse of :meth:`to_dict` (None back to NaN where values may be missing).
 
-        def nan(d):
-            return {k: (float("nan") if v is None else v) for k, v in d.items()}
+        Parameters
+        ----------
+        data : dict
 
-        for key in ("cv_thesis", "cv_asymptotic", "std_asymptotic", "std_thesis", "vaf"):
-            data[key] = nan(data[key])
+        Returns
+        -------
+        FitResult
+        """
+        data = dict(data)
+        for key in NAN_FIELDS:
+            data[key] = {k: (float("nan") if v is None else v) for k, v in data[key].items()}
+        data["problem"] = IdentificationProblem.from_dict(data["problem"])
+        data["settings"] = FitSettings.from_dict(data["settings"])
         data["at_bound"] = tuple(data["at_bound"])
         data["starts"] = tuple(data["starts"])
         data["cost"] = float("nan") if data["cost"] is None else data["cost"]
         return cls(**data)
+
+    @classmethod
+    def load(cls, path) -> FitResult:
+        """Read a result written by :meth:`save` (or by a batch).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        FitResult
+        """
+        try:
+            return cls.from_dict(json.loads(open(path).read()))
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+            raise BikeoptInputError("file", str(path), f"a fit result written by bikeopt "
+                                    f"({type(exc).__name__}: {exc})") from None

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 
-from bikeopt.estimation.problem import CONDITIONS
 from bikeopt.io import atomic_write_text
 
 
@@ -26,7 +25,7 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
     by = defaultdict(dict)
     conditions, gains = [], []
     for r in results:
-        cond, speed = r.problem["condition"], r.problem["speed"]
+        cond, speed = r.problem.condition or r.problem.name, r.problem.speed
         by[speed][cond] = r
         if cond not in conditions:
             conditions.append(cond)
@@ -57,14 +56,48 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
 
 
 def write_tables(results, stem) -> list:
-    """Write ``stem.csv`` and ``stem.md``; returns the paths."""
+    """Write ``stem.csv`` and ``stem.md``.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits of one model.
+    stem : str or Path
+        Path without suffix.
+
+    Returns
+    -------
+    list of Path
+    """
     header, rows = gain_table(results)
     csv = "\n".join(",".join(r) for r in [header] + rows) + "\n"
-    legend = ", ".join(f"{k}: {v}" for k, v in CONDITIONS.items()
-                       if any(h.startswith(k + " ") for h in header))
-    md = [f"Conditions: {legend}. CV by eq. 3.14-3.16 in units of 1e-4; VAF energy form "
-          "(eq. 3.13) against the fitted data.", "",
+    conditions = {r.problem.condition: r.problem.description for r in results}
+    legend = "; ".join(f"{k}: {v}" for k, v in conditions.items() if k)
+    estimators = sorted({r.estimator for r in results})
+    md = [f"Estimator: {', '.join(estimators)}. Conditions: {legend}. CV by eq. 3.14-3.16 in "
+          "units of 1e-4; VAF energy form (eq. 3.13) against the fitted data.", "",
           "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(r) + " |" for r in rows]
     return [atomic_write_text(f"{stem}.csv", csv), atomic_write_text(f"{stem}.md",
                                                                        "\n".join(md) + "\n")]
+
+
+def compare_published(result) -> list[str]:
+    """Lines setting a fit's estimates beside the published ones of its problem.
+
+    Parameters
+    ----------
+    result : FitResult
+
+    Returns
+    -------
+    list of str
+    """
+    published = dict(result.problem.published)
+    lines = [f"{result.problem.name} ({result.estimator}): V_N = {result.cost:.6g}",
+             f"  {'gain':<16}{'estimate':>12}{'published':>12}{'difference':>12}"]
+    for g, v in result.estimates.items():
+        pub = published.get(g)
+        diff = f"{100 * (v - pub) / abs(pub):+.1f} %" if pub else "-"
+        lines.append(f"  {g:<16}{v:>12.4g}{_fmt(pub, digits=2):>12}{diff:>12}")
+    return lines

@@ -3,9 +3,9 @@
 CasADi's code generator turns a step map into C source, to which a small loop driver is added
 (CasADi's own ``mapaccum`` copies the constant inputs to every step, which dominated the run
 time); the source is hashed together with the compiler command and CasADi's version, compiled
-with ``gcc -O2`` into a cache folder and loaded with ctypes. Identical maps (the same model
-structure) therefore compile once per machine; later runs and worker processes load the library
-in milliseconds. Without a C
+with ``gcc -O2`` into a verified cache product (:mod:`bikeopt.products`) and loaded with ctypes.
+Identical maps (the same model structure) therefore compile once per machine; later runs and
+worker processes load the library in milliseconds. Without a C
 compiler (or with ``BIKEOPT_NO_COMPILE=1``) the functions run in CasADi's virtual machine: slower,
 and bikeopt says so once.
 """
@@ -16,23 +16,15 @@ import hashlib
 import os
 import shutil
 import subprocess
-import tempfile
 import warnings
 from pathlib import Path
 
 import casadi as ca
 
+from bikeopt.products import obtain
+
 FLAGS = ("-O2", "-shared", "-fPIC")
 _warned = False
-
-
-def cache_dir() -> Path:
-    """Folder of compiled libraries.
-
-    ``$BIKEOPT_CACHE/compiled``, or ``~/.cache/bikeopt/compiled`` when the variable is unset.
-    """
-    root = os.environ.get("BIKEOPT_CACHE") or Path.home() / ".cache" / "bikeopt"
-    return Path(root) / "compiled"
 
 
 def compiler() -> str | None:
@@ -51,25 +43,50 @@ def _warn_once(reason: str) -> None:
         _warned = True
 
 
+class CompileError(RuntimeError):
+    """The C compiler rejected a generated step map."""
+
+
 def build_library(source: str, name: str, cc: str) -> Path | None:
-    """Compile C ``source`` into the cache (keyed by its hash); the library path or None."""
-    key = hashlib.sha256("\n".join([source, cc, *FLAGS, ca.__version__]).encode()).hexdigest()
-    folder = cache_dir()
-    lib = folder / f"{name}_{key[:20]}.so"
-    if lib.exists():
-        return lib
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        c_file = Path(tmp) / f"{name}.c"
+    """The shared library of C ``source``: the verified product ``compiled`` of its hash.
+
+    The key holds the source's SHA-256, the compiler command and flags, and CasADi's version;
+    the library is checked against its recorded SHA-256 before it is loaded (a truncated or
+    empty file would otherwise crash the process when loaded) and rebuilt when it does not
+    verify.
+
+    Parameters
+    ----------
+    source : str
+        C source (CasADi's generated code plus the loop driver).
+    name : str
+        Function name (the library's file name).
+    cc : str
+        Compiler command.
+
+    Returns
+    -------
+    Path or None
+        The library, or None when compilation failed (with one warning).
+    """
+    inputs = {"source_sha256": hashlib.sha256(source.encode()).hexdigest(), "compiler": cc,
+              "flags": list(FLAGS), "casadi": ca.__version__, "name": name}
+
+    def make(folder: Path) -> None:
+        c_file = folder / f"{name}.c"
         c_file.write_text(source)
-        out = Path(tmp) / "lib.so"
-        proc = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(out), "-lm"],
-                              capture_output=True, text=True)
+        proc = subprocess.run([cc, *FLAGS, str(c_file), "-o", str(folder / f"{name}.so"),
+                               "-lm"], capture_output=True, text=True)
+        c_file.unlink()
         if proc.returncode != 0:
-            _warn_once(f"compiling {name} failed ({proc.stderr.strip()[:200]})")
-            return None
-        os.replace(out, lib)  # atomic: concurrent processes never load a half-written file
-    return lib
+            raise CompileError(proc.stderr.strip()[:200])
+
+    try:
+        product = obtain("compiled", inputs, make, describe=f"the compiled step map {name}")
+    except CompileError as exc:
+        _warn_once(f"compiling {name} failed ({exc})")
+        return None
+    return product.path(f"{name}.so")
 
 
 _DRIVER = r"""

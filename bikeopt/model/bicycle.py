@@ -13,12 +13,13 @@ State-space forms use the state ``x = [phi', delta', phi, delta]`` (4 states) or
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError, require_finite
 from bikeopt.model.parameters import BenchmarkParameters, meijaard2007
+from bikeopt.thesis.published import TABLE_3_6
 
 GRAVITY = 9.81
 """Gravitational acceleration [m/s^2] used throughout (CONVENTIONS.md)."""
@@ -139,6 +140,32 @@ class BicycleModel:
         """``(M, C1, K0, K2)`` as NumPy arrays, shape (2, 2) each."""
         return tuple(np.array(getattr(self, k)) for k in ("M", "C1", "K0", "K2"))
 
+    def to_dict(self) -> dict:
+        """Every field, JSON-ready (matrices as nested lists).
+
+        Returns
+        -------
+        dict
+        """
+        data = asdict(self)
+        for label in ("M", "C1", "K0", "K2"):
+            data[label] = [list(row) for row in data[label]]
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> BicycleModel:
+        """The inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : dict
+
+        Returns
+        -------
+        BicycleModel
+        """
+        return cls(**data)
+
     def with_changes(self, **changes) -> BicycleModel:
         """A copy with some fields replaced (matrices may be given as arrays)."""
         return replace(self, **changes)
@@ -213,15 +240,6 @@ def benchmark() -> BicycleModel:
     return from_parameters(meijaard2007(), name="benchmark")
 
 
-# Thesis Table 3.6, as printed.
-_SBW_M = ((129.560969317222, 1.90339264112109), (1.90339264112109, 0.153300561290599))
-_SBW_C1 = ((0.0, 37.686356977648515), (-0.540721349837341, 1.003016812829302))
-_SBW_K0 = ((-104.1937454016045, -1.7093813017294), (-1.7093813017294, -0.4997649614618))
-_SBW_K2 = ((0.0, 97.758506542423220), (0.0, 1.724635288121681))
-_SBW_OFF_M = ((129.560969317222, 1.90339264112109), (0.0, 0.096))
-_SBW_OFF_C1 = ((0.0, 37.686356977648515), (0.0, 0.0))
-_SBW_OFF_K0 = ((-104.1937454016045, -1.7093813017294), (0.0, 0.0))
-_SBW_OFF_K2 = ((0.0, 97.758506542423220), (0.0, 0.0))
 _SBW_GEOMETRY = dict(wheelbase=1.03, trail=0.0665, steer_axis_tilt=math.pi / 10.0)
 
 
@@ -236,12 +254,11 @@ def steer_by_wire(haptics: str = "on") -> BicycleModel:
         ``c_s = 0``. Both have ``l_g = 0.84`` m and heading geometry ``w = 1.03`` m,
         ``c = 0.0665`` m, ``lambda = pi/10``.
     """
-    if haptics == "on":
-        return BicycleModel(name="steer-by-wire (haptics on)", M=_SBW_M, C1=_SBW_C1, K0=_SBW_K0,
-                            K2=_SBW_K2, l_g=0.84, c_s=0.014408, **_SBW_GEOMETRY)
-    if haptics == "off":
-        return BicycleModel(name="steer-by-wire (haptics off)", M=_SBW_OFF_M, C1=_SBW_OFF_C1,
-                            K0=_SBW_OFF_K0, K2=_SBW_OFF_K2, l_g=0.84, c_s=0.0, **_SBW_GEOMETRY)
+    if haptics in ("on", "off"):
+        table = TABLE_3_6[f"haptics-{haptics}"]
+        return BicycleModel(name=f"steer-by-wire (haptics {haptics})", M=table["M"],
+                            C1=table["C1"], K0=table["K0"], K2=table["K2"], l_g=table["l_g"],
+                            c_s=table["c_s"], **_SBW_GEOMETRY)
     raise BikeoptInputError("haptics", haptics, "'on' or 'off'")
 
 
@@ -256,6 +273,46 @@ def steering_perturbation() -> BicycleModel:
     M[1, 1] += 0.21
     return replace(base, name="steer-by-wire, steering perturbation", M=_frozen(M), l_g=0.0,
                    c_s=1.0, has_heading=False, disturbance_unit="N m")
+
+
+CONDITIONS = ("haptics-on", "haptics-off", "steering")
+"""Experimental conditions with a plant of their own: the steer-by-wire bicycle under lateral
+perturbation with haptics on or off, and the chapter-4 steering perturbation."""
+
+
+def plant(condition: str) -> BicycleModel:
+    """The bicycle of an experimental condition (one of :data:`CONDITIONS`).
+
+    Parameters
+    ----------
+    condition : {"haptics-on", "haptics-off", "steering"}
+
+    Returns
+    -------
+    BicycleModel
+    """
+    if condition == "steering":
+        return steering_perturbation()
+    if condition in ("haptics-on", "haptics-off"):
+        return steer_by_wire(condition.split("-")[1])
+    raise BikeoptInputError("condition", condition, f"one of {CONDITIONS}")
+
+
+def learned(condition: str) -> BicycleModel:
+    """The bicycle a rider's internal model knows in an experimental condition.
+
+    The haptics-on steer-by-wire bicycle for both lateral conditions (the rider does not
+    re-learn the haptics-off bicycle, thesis 3.3.3); the plant itself otherwise.
+
+    Parameters
+    ----------
+    condition : {"haptics-on", "haptics-off", "steering"}
+
+    Returns
+    -------
+    BicycleModel
+    """
+    return plant("haptics-on" if condition == "haptics-off" else condition)
 
 
 PRESETS = {

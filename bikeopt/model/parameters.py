@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError, require_finite
+from bikeopt.thesis.published import TABLE_3_5
 
 
 def _p(unit: str, doc: str):
@@ -96,14 +97,8 @@ def steer_by_wire_table35() -> BenchmarkParameters:
     ``IFyy`` is set to the thin-ring limit ``2 IFxx = 0.192``. The printed wheel "radius" of
     0.6858 m (27 in) is probably the diameter; it is kept as printed.
     """
-    return BenchmarkParameters(
-        w=1.03, c=0.0665, lam=math.pi / 10.0,
-        rR=0.6858, mR=8.5, IRxx=0.095625, IRyy=0.19125,
-        xB=0.4, zB=-0.6, mB=95.0, IBxx=9.2, IByy=11.0, IBzz=2.8, IBxz=2.4,
-        xH=0.9, zH=-0.66, mH=1.5, IHxx=0.05892, IHyy=0.06, IHzz=0.00708, IHxz=-0.00756,
-        rF=0.6858, mF=1.84, IFxx=0.096, IFyy=2 * 0.096,
-        name="steer-by-wire, thesis Table 3.5",
-    )
+    return BenchmarkParameters(**{**TABLE_3_5, "IFyy": 2 * TABLE_3_5["IFxx"]},
+                               name="steer-by-wire, thesis Table 3.5")
 
 
 @dataclass(frozen=True)

@@ -32,18 +32,29 @@ GAIN_UNITS = {"K_phidot": _RATE, "K_deltadot": _RATE, "K_phi": _ANGLE, "K_delta"
               "K_psi": _ANGLE, "K_Tdelta": "-", "K_int_deltadot": _RATE, "K_int_delta": _ANGLE}
 """Units of every gain (the thesis writes kg m^2/s and kg m^2/s^2 for N m s/rad and N m/rad)."""
 
-# (lower, upper) bounds of 3.2.3 and (low, high) boxes for space-filling starts. Gains the thesis
-# leaves unbounded get infinite bounds but a finite start box around its reported values.
-_LIMITS = {
-    "K_phidot": ((-math.inf, math.inf), (-250.0, 0.0)),
-    "K_deltadot": ((0.0, math.inf), (0.0, 30.0)),
-    "K_phi": ((-250.0, 250.0), (-250.0, 0.0)),
-    "K_delta": ((0.0, math.inf), (0.0, 80.0)),
-    "K_psi": ((-250.0, 250.0), (-250.0, 0.0)),
-    "K_Tdelta": ((-math.inf, math.inf), (-2.0, 16.0)),
-    "K_int_deltadot": ((0.0, math.inf), (0.0, 20.0)),
-    "K_int_delta": ((0.0, math.inf), (0.0, 100.0)),
+GAIN_BOUNDS = {
+    "K_phidot": (-math.inf, math.inf),
+    "K_deltadot": (0.0, math.inf),
+    "K_phi": (-250.0, 250.0),
+    "K_delta": (0.0, math.inf),
+    "K_psi": (-250.0, 250.0),
+    "K_Tdelta": (-math.inf, math.inf),
+    "K_int_deltadot": (0.0, math.inf),
+    "K_int_delta": (0.0, math.inf),
 }
+"""(lower, upper) bound of every gain: thesis 3.2.3 (muscle-spindle gains >= 0, ``K_phi`` and
+``K_psi`` in [-250, 250]) and non-negative cocontraction stiffness and damping (antagonist
+cocontraction cannot make the arm softer than passive). Gains the thesis leaves unbounded have
+infinite bounds."""
+
+START_BOXES = {
+    "K_phidot": (-250.0, 0.0), "K_deltadot": (0.0, 30.0), "K_phi": (-250.0, 0.0),
+    "K_delta": (0.0, 80.0), "K_psi": (-250.0, 0.0), "K_Tdelta": (-2.0, 16.0),
+    "K_int_deltadot": (0.0, 20.0), "K_int_delta": (0.0, 100.0),
+}
+"""(low, high) box of every gain for space-filling starts: finite around the thesis's reported
+values, also for the gains it leaves unbounded."""
+
 _STEERING_START = {"K_phidot": (-100.0, 0.0), "K_deltadot": (0.0, 10.0), "K_phi": (-150.0, 0.0),
                    "K_delta": (0.0, 40.0), "K_Tdelta": (-1.5, 0.0)}
 
@@ -133,9 +144,93 @@ class RiderModel:
         return replace(self, internal_model=bicycle)
 
     def with_delays(self, delays: DelaySet) -> RiderModel:
+        """This model with other channel delays.
+
+        Parameters
+        ----------
+        delays : DelaySet
+            One delay per sensed channel, in :attr:`channels` order.
+
+        Returns
+        -------
+        RiderModel
+        """
         if tuple(delays.channels) != tuple(self.channels):
             raise BikeoptInputError("delays", delays.as_dict(), f"channels {self.channels}")
         return replace(self, delays=delays)
+
+    def with_start_box(self, **boxes) -> RiderModel:
+        """This model with other boxes for the space-filling starts of some gains.
+
+        Parameters
+        ----------
+        **boxes : tuple of (float, float)
+            Gain name -> ``(low, high)`` with ``low < high``, both finite; the box is later
+            clipped to the gain's bounds.
+
+        Returns
+        -------
+        RiderModel
+        """
+        box = {n: (lo, hi) for n, lo, hi in self.start_box}
+        for name, value in boxes.items():
+            self._check_name(name)
+            try:
+                lo, hi = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise BikeoptInputError(f"start box of {name}", value, "a pair (low, high)",
+                                        f"{self.kind} model") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise BikeoptInputError(f"start box of {name}", (lo, hi),
+                                        "finite bounds with low < high", f"{self.kind} model")
+            blo, bhi = self.bounds_of(name)
+            if hi <= blo or lo >= bhi:
+                raise BikeoptInputError(f"start box of {name}", (lo, hi), f"a box that overlaps "
+                                        f"the gain's bounds [{blo:g}, {bhi:g}]",
+                                        f"{self.kind} model")
+            box[name] = (lo, hi)
+        return replace(self, start_box=tuple((g, *box[g]) for g in self.gain_names))
+
+    def to_dict(self) -> dict:
+        """Everything that defines the model, JSON-ready (infinite bounds as None).
+
+        Returns
+        -------
+        dict
+        """
+        def bound(v):
+            return v if math.isfinite(v) else None
+
+        return {"kind": self.kind, "gain_names": list(self.gain_names),
+                "channels": list(self.channels), "delays": self.delays.as_dict(),
+                "fixed": dict(self.fixed),
+                "bounds": {n: [bound(lo), bound(hi)] for n, lo, hi in self.bounds},
+                "start_box": {n: [lo, hi] for n, lo, hi in self.start_box},
+                "internal_model": (None if self.internal_model is None
+                                   else self.internal_model.to_dict())}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> RiderModel:
+        """The inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : dict
+
+        Returns
+        -------
+        RiderModel
+        """
+        channels = tuple(data["channels"])
+        internal = data.get("internal_model")
+        return cls(kind=data["kind"], gain_names=tuple(data["gain_names"]), channels=channels,
+                   delays=DelaySet.from_dict(data["delays"], channels),
+                   fixed=tuple((g, float(v)) for g, v in data["fixed"].items()),
+                   bounds=tuple((n, -math.inf if lo is None else lo,
+                                 math.inf if hi is None else hi)
+                                for n, (lo, hi) in data["bounds"].items()),
+                   start_box=tuple((n, lo, hi) for n, (lo, hi) in data["start_box"].items()),
+                   internal_model=None if internal is None else BicycleModel.from_dict(internal))
 
     def _check_name(self, name: str) -> None:
         if name not in self.gain_names:
@@ -179,8 +274,8 @@ class RiderModel:
 
 
 def _limits(names, steering=False):
-    bounds = tuple((n, *_LIMITS[n][0]) for n in names)
-    box = tuple((n, *(_STEERING_START.get(n, _LIMITS[n][1]) if steering else _LIMITS[n][1]))
+    bounds = tuple((n, *GAIN_BOUNDS[n]) for n in names)
+    box = tuple((n, *(_STEERING_START.get(n, START_BOXES[n]) if steering else START_BOXES[n]))
                 for n in names)
     return bounds, box
 

@@ -8,7 +8,9 @@ matrix), :mod:`~bikeopt.nonparametric.filters` (zero-phase 10 Hz Butterworth),
 :mod:`~bikeopt.nonparametric.identify` (every run, exclusions),
 :mod:`~bikeopt.nonparametric.groups` (riders per subset and condition),
 :mod:`~bikeopt.nonparametric.haptics` and :mod:`~bikeopt.nonparametric.report` (chapter 2),
-:mod:`~bikeopt.nonparametric.results` (files of ``bikeopt fir``). See docs/nonparametric.md.
+:mod:`~bikeopt.nonparametric.results` (files of ``bikeopt fir``),
+:mod:`~bikeopt.nonparametric.store` (verified FIR results, cached by content).
+See docs/nonparametric.md.
 """
 
 from bikeopt.nonparametric.filters import filter_irf, smooth
@@ -17,13 +19,14 @@ from bikeopt.nonparametric.groups import RiderAnalysis, analyse_riders, nonparam
 from bikeopt.nonparametric.haptics import HapticsAnalysis, analyse_haptics
 from bikeopt.nonparametric.identify import FirSet, FirSettings, identify_run, identify_runs
 from bikeopt.nonparametric.metrics import power_spectral_centroid, relative_delay, vaf
-from bikeopt.nonparametric.results import load_nonparametric, write_results
+from bikeopt.nonparametric.results import write_results
 from bikeopt.nonparametric.riders import mean_rider, median_rider, nonparametric_output
 from bikeopt.nonparametric.stats import one_sample, two_sample
+from bikeopt.nonparametric.store import FirResults, fir_results
 
-__all__ = ["FirSet", "FirSettings", "FirSolution", "HapticsAnalysis", "RiderAnalysis",
-           "analyse_haptics", "analyse_riders", "filter_irf", "fir_lstsq", "fir_predict",
-           "identify_run", "identify_runs", "load_nonparametric", "mean_rider", "median_rider",
-           "n_taps", "nonparametric_dataset", "nonparametric_output", "one_sample",
-           "power_spectral_centroid", "relative_delay", "smooth", "two_sample", "vaf",
-           "write_results"]
+__all__ = ["FirResults", "FirSet", "FirSettings", "FirSolution", "HapticsAnalysis",
+           "RiderAnalysis", "analyse_haptics", "analyse_riders", "filter_irf", "fir_lstsq",
+           "fir_predict", "fir_results", "identify_run", "identify_runs", "mean_rider",
+           "median_rider", "n_taps", "nonparametric_dataset", "nonparametric_output",
+           "one_sample", "power_spectral_centroid", "relative_delay", "smooth", "two_sample",
+           "vaf", "write_results"]

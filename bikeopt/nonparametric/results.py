@@ -16,17 +16,17 @@ Files in the output folder:
 
 from __future__ import annotations
 
-import hashlib
-import os
-import uuid
+import io
 from pathlib import Path
 
 import numpy as np
 
 from bikeopt import __version__
-from bikeopt.data.resample import resample, resample_time
+from bikeopt.data.identity import dataset_digest
+from bikeopt.data.resample import resample_columns, resample_time
 from bikeopt.errors import BikeoptInputError
-from bikeopt.io import atomic_write_text
+from bikeopt.io import atomic_write_bytes, atomic_write_text
+from bikeopt.products import file_sha256
 
 SUMMARY, IRFS, NONPARAMETRIC = "fir.json", "irfs.npz", "nonparametric.npz"
 
@@ -46,17 +46,9 @@ def strict_json(obj):
 
 def write_npz(path, arrays: dict) -> Path:
     """``numpy.savez`` into ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 def write_json(path, obj) -> Path:
@@ -67,14 +59,27 @@ def write_json(path, obj) -> Path:
                              + "\n")
 
 
-def provenance(dataset, settings) -> dict:
-    """Where the results came from: bikeopt version, dataset and settings."""
+def provenance(dataset, settings, digest: str | None = None) -> dict:
+    """Where the results came from: bikeopt version, dataset and settings.
+
+    Parameters
+    ----------
+    dataset : bikeopt.data.Dataset
+    settings : FirSettings
+    digest : str, optional
+        The dataset's content digest (:func:`bikeopt.data.identity.dataset_digest`);
+        computed from its folder when not given.
+
+    Returns
+    -------
+    dict
+    """
     info = {"bikeopt_version": __version__, "dataset": {
         "path": str(dataset.path) if dataset.path is not None else None,
         "kind": dataset.kind, "sample_rate": dataset.sample_rate, "runs": len(dataset.runs)}}
     if dataset.path is not None and (Path(dataset.path) / "manifest.json").is_file():
-        digest = hashlib.sha256((Path(dataset.path) / "manifest.json").read_bytes())
-        info["dataset"]["manifest_sha256"] = digest.hexdigest()
+        info["dataset"]["manifest_sha256"] = file_sha256(Path(dataset.path) / "manifest.json")
+        info["dataset"]["digest"] = digest or dataset_digest(dataset.path)
     info["settings"] = settings.to_json()
     return info
 
@@ -83,8 +88,23 @@ def _speed(v: float) -> str:
     return f"{v:g}"
 
 
-def summary(firset, analysis, dataset, np_rate: float) -> dict:
-    """The content of ``fir.json``."""
+def summary(firset, analysis, dataset, np_rate: float, digest: str | None = None) -> dict:
+    """The content of ``fir.json`` (without the ``files`` record).
+
+    Parameters
+    ----------
+    firset : FirSet
+    analysis : RiderAnalysis
+    dataset : bikeopt.data.Dataset
+    np_rate : float
+        Rate of the stored non-parametric outputs [Hz].
+    digest : str, optional
+        The dataset's content digest.
+
+    Returns
+    -------
+    dict
+    """
     s = firset.settings
     runs = [{"run_id": r.run_id, "rider": r.rider, "speed": r.speed, "condition": r.condition,
              "subset": r.subset, "fit_vaf_percent": dict(r.fit_vaf), "method": r.method,
@@ -98,7 +118,7 @@ def summary(firset, analysis, dataset, np_rate: float) -> dict:
                "riders_per_speed": {_speed(v): g.mean.count[v, s.outputs[0]] for v in g.speeds}}
               for g in analysis.groups]
     return {
-        **provenance(dataset, s),
+        **provenance(dataset, s, digest),
         "vaf": {"fit": f"{s.vaf_form} form, measured output against the FIR model output of "
                        "the unfiltered IRF, percent",
                 "median_score": "mean over speeds and outputs of the energy-form VAF (eq. 3.13) "
@@ -113,7 +133,6 @@ def summary(firset, analysis, dataset, np_rate: float) -> dict:
                           "runs": sorted(analysis.nonparametric),
                           "missing": [{"run_id": i, "reason": why}
                                       for i, why in analysis.missing]},
-        "files": {"summary": SUMMARY, "irfs": IRFS, "nonparametric": NONPARAMETRIC},
     }
 
 
@@ -142,16 +161,14 @@ def nonparametric_arrays(analysis, dataset, np_rate: float) -> dict:
     by_id = {r.run_id: r for r in dataset.runs}
     for run_id, outs in analysis.nonparametric.items():
         run = by_id[run_id]
-        names = ("w",) + tuple(outs)
-        stacked = np.vstack([run["w"]] + [outs[o] for o in outs])
-        res = resample(stacked, fs, np_rate, axis=1)
-        for name, x in zip(names, res, strict=True):
+        for name, x in resample_columns({"w": run["w"], **outs}, fs, np_rate).items():
             arrays[f"{run_id}/{name}"] = x
         arrays["time"] = resample_time(run.time, fs, np_rate)
     return arrays
 
 
-def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0) -> dict:
+def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0,
+                  digest: str | None = None) -> dict:
     """Write ``fir.json``, ``irfs.npz`` and ``nonparametric.npz`` into folder ``out``.
 
     Parameters
@@ -162,6 +179,8 @@ def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0)
         :func:`~bikeopt.nonparametric.groups.analyse_riders` on ``dataset``.
     np_rate : float or None
         Rate of the stored non-parametric outputs [Hz]; None: the data's rate.
+    digest : str, optional
+        The dataset's content digest, if already known.
 
     Returns
     -------
@@ -175,34 +194,10 @@ def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0)
     paths = {"summary": out / SUMMARY, "irfs": out / IRFS, "nonparametric": out / NONPARAMETRIC}
     write_npz(paths["irfs"], irf_arrays(firset, analysis))
     write_npz(paths["nonparametric"], nonparametric_arrays(analysis, dataset, np_rate))
-    # The summary goes last: its presence means the arrays it describes are complete.
-    write_json(paths["summary"], summary(firset, analysis, dataset, np_rate))
+    content = summary(firset, analysis, dataset, np_rate, digest)
+    # The summary goes last: its presence means the arrays it describes are complete, and
+    # their hashes let a reader notice a file that changed afterwards.
+    content["files"] = {role: {"file": paths[role].name, "sha256": file_sha256(paths[role])}
+                        for role in ("irfs", "nonparametric")}
+    write_json(paths["summary"], content)
     return paths
-
-
-def load_nonparametric(out) -> tuple[float, np.ndarray, dict]:
-    """Read ``nonparametric.npz`` of a ``bikeopt fir`` folder.
-
-    Returns
-    -------
-    sample_rate : float
-        [Hz].
-    time : ndarray (N,)
-        [s].
-    outputs : dict
-        ``outputs[run_id][name]`` for ``w`` and every identified output.
-    """
-    path = Path(out) / NONPARAMETRIC
-    if not path.is_file():
-        raise BikeoptInputError("file", str(path), "the nonparametric.npz of a 'bikeopt fir' "
-                                "output folder", "non-parametric outputs")
-    with np.load(path) as data:
-        rate = float(data["sample_rate"])
-        time = data["time"]
-        outputs: dict = {}
-        for key in data.files:
-            if "/" in key:
-                run_id, name = key.rsplit("/", 1)
-                outputs.setdefault(run_id, {})[name] = data[key]
-    return rate, time, outputs
-

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -11,13 +12,42 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from bikeopt.io import atomic_write_bytes  # noqa: E402
+
+
+def render(fig, fmt: str = "png") -> bytes:
+    """The figure's image bytes (and the figure closed).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    fmt : str
+        Image format matplotlib knows (``png``, ``pdf``, ``svg``, ...).
+
+    Returns
+    -------
+    bytes
+    """
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, dpi=120, bbox_inches="tight", format=fmt)
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
+
 
 def save(fig, path: str | os.PathLike) -> Path:
-    """Save ``fig`` to ``path`` (folders created, written atomically) and close it."""
+    """Save ``fig`` to ``path`` (folders created, written atomically) and close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or PathLike
+        The suffix gives the format (default PNG).
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
-    os.replace(tmp, path)
-    plt.close(fig)
-    return path
+    return atomic_write_bytes(path, render(fig, path.suffix.lstrip(".") or "png"))

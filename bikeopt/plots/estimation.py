@@ -12,8 +12,30 @@ _LABEL = {"delta": "steer [rad]", "phi": "roll [rad]", "psi": "heading [rad]",
           "T_delta": "steer torque [N m]"}
 
 
-def fit_signals(run, out, names, dt, title="", seconds=10.0):
-    """Parametric (model), non-parametric (fitted) and measured signals of one run."""
+def fit_signals(run, out, names, dt, title="", seconds=10.0, measured=None):
+    """Parametric (model), fitted and measured signals of one run.
+
+    Parameters
+    ----------
+    run : FitRun
+        Disturbance and targets.
+    out : ndarray, shape (N, n_outputs)
+        Simulated outputs.
+    names : sequence of str
+        Output names (columns of ``out``).
+    dt : float
+        Time step [s].
+    title : str
+    seconds : float
+        Length shown [s].
+    measured : dict, optional
+        Measured signals by channel, shape (N,), drawn in grey.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    measured = measured or {}
     channels = [c for c in ("delta", "phi", "psi", "T_delta") if c in names]
     n = min(len(run.w), int(seconds / dt))
     t = dt * np.arange(n)
@@ -22,8 +44,8 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0):
     axes[0].plot(t, run.w[:n], color="gray")
     axes[0].set_ylabel("w", fontsize=8)
     for ax, c in zip(axes[1:], channels, strict=True):
-        if c in run.measured:
-            ax.plot(t, run.measured[c][:n], color="0.7", lw=1, label="measured")
+        if c in measured:
+            ax.plot(t, measured[c][:n], color="0.7", lw=1, label="measured")
         if c in run.targets:
             ax.plot(t, run.targets[c][:n], "b", lw=1.5, label="non-parametric")
         ax.plot(t, out[:n, names.index(c)], "r--", lw=1.2, label="parametric")
@@ -39,17 +61,17 @@ def gains_vs_speed(results, title=""):
     """Each gain against speed per condition, error bars one thesis standard deviation."""
     by = defaultdict(list)
     for r in results:
-        by[r.problem["condition"]].append(r)
+        by[r.problem.condition].append(r)
     gains = list(dict.fromkeys(g for r in results for g in r.estimates))
     cols = min(3, len(gains))
     rows = -(-len(gains) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), squeeze=False)
     for ax, g in zip(axes.flat, gains, strict=False):
         for cond, rs in by.items():
-            rs = sorted((r for r in rs if g in r.estimates), key=lambda r: r.problem["speed"])
+            rs = sorted((r for r in rs if g in r.estimates), key=lambda r: r.problem.speed)
             if not rs:
                 continue
-            v = [r.problem["speed"] for r in rs]
+            v = [r.problem.speed for r in rs]
             ax.errorbar(v, [r.estimates[g] for r in rs],
                         yerr=[np.nan_to_num(r.std_thesis.get(g, np.nan)) for r in rs],
                         marker="o", capsize=3, label=cond)
@@ -66,10 +88,10 @@ def gains_vs_speed(results, title=""):
 
 def vaf_boxplot(results, channels=("delta", "phi")):
     """VAF of the fits against speed (Fig. 4.7)."""
-    speeds = sorted({r.problem["speed"] for r in results})
+    speeds = sorted({r.problem.speed for r in results})
     fig, axes = plt.subplots(1, len(channels), figsize=(5 * len(channels), 3.5), squeeze=False)
     for ax, c in zip(axes.flat, channels, strict=True):
-        data = [[r.vaf[c] for r in results if r.problem["speed"] == v
+        data = [[r.vaf[c] for r in results if r.problem.speed == v
                  and np.isfinite(r.vaf.get(c, np.nan))] for v in speeds]
         ax.boxplot(data, tick_labels=[f"{v:g}" for v in speeds])
         ax.set_xlabel("speed [m/s]")

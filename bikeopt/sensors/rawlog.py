@@ -29,13 +29,14 @@ expected.
 from __future__ import annotations
 
 import csv
-import os
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.io import atomic_write_text
 
 TIME = "time_s"
 ACCELEROMETER = ("accelerometer_x_ms2", "accelerometer_y_ms2", "accelerometer_z_ms2")
@@ -120,11 +121,9 @@ def write_raw_log(path, columns: dict) -> Path:
     if unknown:
         raise BikeoptInputError("columns", unknown, f"names from {list(KNOWN_COLUMNS)}", str(path))
     data = np.column_stack([np.asarray(columns[c], dtype=float) for c in order])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    np.savetxt(tmp, data, delimiter=",", header=",".join(order), comments="", fmt="%.9g")
-    os.replace(tmp, path)
-    return path
+    buf = io.StringIO()
+    np.savetxt(buf, data, delimiter=",", header=",".join(order), comments="", fmt="%.9g")
+    return atomic_write_text(path, buf.getvalue())
 
 
 def load_raw_log(path, kind: str = "ride", sample_rate: float = 1000.0,

@@ -139,7 +139,8 @@ TRUTH_SIGNALS = ("time", "w", "phidot", "deltadot", "phi", "delta", "psi", "psid
 
 def _write_truth(out: Path, rides, seed: int, lead_in: float) -> None:
     from bikeopt.data.runfiles import encode_run
-    from bikeopt.data.writer import dumps_json, write_atomic
+    from bikeopt.data.writer import dumps_json
+    from bikeopt.io import atomic_write_bytes
 
     signals = {}
     for ride in rides:
@@ -147,9 +148,9 @@ def _write_truth(out: Path, rides, seed: int, lead_in: float) -> None:
         cols = {k: getattr(t, k) for k in TRUTH_SIGNALS if k != "time"}
         cols["time"] = t.time - t.time[0]
         rel = f"truth/{ride.run_id}.npy"
-        write_atomic(out / rel, encode_run(cols, TRUTH_SIGNALS, ".npy"))
+        atomic_write_bytes(out / rel, encode_run(cols, TRUTH_SIGNALS, ".npy"))
         signals[ride.run_id] = {"file": rel}
-    write_atomic(out / "truth.json", dumps_json({
+    atomic_write_bytes(out / "truth.json", dumps_json({
         "generator": {"name": "bikeopt.sensors.synthdir", "seed": seed, "lead_in": lead_in},
         "signals": signals}))
 

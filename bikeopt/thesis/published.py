@@ -1,4 +1,5 @@
-"""The thesis's published results, transcribed for the reproduction report.
+"""The thesis's published values: the one transcription that bikeopt, its data generator and
+its tests use.
 
 Values as printed in the thesis (``/work/shared/thesis``): gains in N m s/rad (rate gains),
 N m/rad (angle gains) or - (``K_Tdelta``), CVs of eq. 3.16 in units of 1e-4, VAFs (energy form,
@@ -9,6 +10,11 @@ Tables 3.2-3.4 list, per speed and gain, ``(value, CV)`` for the three model con
 in the printed column order: haptics on with ``T_delta`` feedback (``haptics-on``), haptics on
 without it (``no-torque-feedback``), haptics off with it (``haptics-off``); VAF rows list one
 value per condition.
+
+Tables 3.5 (Whipple parameters) and 3.6 (the steer-by-wire bicycle's canonical matrices) are
+here too: the model presets are built from them.
+
+This module holds data only and imports nothing from bikeopt, so every layer may use it.
 
 Two tables needed reading: the extracted text of Table D.1 shifts the row labels by one
 (``K_phi`` printed beside the roll-rate gain, a blank label beside ``K_Tdelta``); the values are
@@ -235,3 +241,85 @@ TABLE_4_1 = {
 }
 """Table 4.1: mean and standard deviation of the cocontraction model's gains over the 14
 riders, per speed [m/s]; tuples in :data:`STEERING_GAINS` order."""
+
+
+TABLE_3_5 = {
+    "w": 1.03, "c": 0.0665, "lam": 0.3141592653589793,
+    "rR": 0.6858, "mR": 8.5, "IRxx": 0.095625, "IRyy": 0.19125,
+    "xB": 0.4, "zB": -0.6, "mB": 95.0, "IBxx": 9.2, "IByy": 11.0, "IBzz": 2.8, "IBxz": 2.4,
+    "xH": 0.9, "zH": -0.66, "mH": 1.5, "IHxx": 0.05892, "IHyy": 0.06, "IHzz": 0.00708,
+    "IHxz": -0.00756,
+    "rF": 0.6858, "mF": 1.84, "IFxx": 0.096, "IFyy": 0.195,
+}
+"""Table 3.5: the Whipple parameters of the steer-by-wire bicycle as printed (SI units,
+Meijaard 2007 names; ``lam`` = pi/10 rad). ``IFyy = 0.195`` breaks the triangle inequality of a
+wheel (:func:`bikeopt.model.parameters.steer_by_wire_table35` says what it uses instead)."""
+
+TABLE_3_6 = {
+    "haptics-on": {
+        "M": ((129.560969317222, 1.90339264112109), (1.90339264112109, 0.153300561290599)),
+        "C1": ((0.0, 37.686356977648515), (-0.540721349837341, 1.003016812829302)),
+        "K0": ((-104.1937454016045, -1.7093813017294), (-1.7093813017294, -0.4997649614618)),
+        "K2": ((0.0, 97.758506542423220), (0.0, 1.724635288121681)),
+        "c_s": 0.014408, "l_g": 0.84,
+    },
+    "haptics-off": {
+        "M": ((129.560969317222, 1.90339264112109), (0.0, 0.096)),
+        "C1": ((0.0, 37.686356977648515), (0.0, 0.0)),
+        "K0": ((-104.1937454016045, -1.7093813017294), (0.0, 0.0)),
+        "K2": ((0.0, 97.758506542423220), (0.0, 0.0)),
+        "c_s": 0.0, "l_g": 0.84,
+    },
+}
+"""Table 3.6: canonical matrices of eq. 3.1 (``K0`` without ``g``) of the steer-by-wire
+bicycle, haptics on and off (eq. 3.4: the decoupled handlebar), with the disturbance's steer
+(``c_s`` [m]) and roll (``l_g`` [m]) arms of eq. 3.9."""
+
+LATERAL_TABLES = {"3.2": TABLE_3_2, "3.3": TABLE_3_3, "3.4": TABLE_3_4}
+"""The chapter-3 gain tables by number: zero delay, variable delay, VDROP."""
+
+TABLE_MODELS = {"3.2": "zero-delay", "3.3": "variable-delay", "3.4": "vdrop"}
+"""The rider model of each chapter-3 gain table."""
+
+
+def lateral_gains(table: str, condition: str, speed: float) -> dict:
+    """Published gains of a chapter-3 table (``3.2``, ``3.3``, ``3.4`` or ``D.1``).
+
+    Parameters
+    ----------
+    table : str
+    condition : str
+        A key of :data:`CONDITIONS` (D.1 has only ``haptics-on``).
+    speed : float
+        2.8, 3.6, 4.7 or 5.7 [m/s].
+
+    Returns
+    -------
+    dict
+        Gain name -> value, in :data:`LATERAL_GAINS` order; gains printed as "-" left out.
+    """
+    if table == "D.1":
+        if condition != "haptics-on":
+            raise KeyError(f"Table D.1 has only the haptics-on condition, not {condition!r}")
+        values = TABLE_D_1[speed]["value"]
+    else:
+        values = LATERAL_TABLES[table][condition][speed]["value"]
+    return {g: values[g] for g in LATERAL_GAINS if values.get(g) is not None}
+
+
+def table_4_1(speed: float, statistic: str = "mean") -> dict:
+    """Table 4.1's mean (or standard deviation) of each cocontraction gain at ``speed``.
+
+    Parameters
+    ----------
+    speed : float
+        2.68, 3.68, 4.49 or 5.63 [m/s].
+    statistic : {"mean", "sd"}
+
+    Returns
+    -------
+    dict
+        Gain name -> value, in :data:`STEERING_GAINS` order.
+    """
+    column = {"mean": 0, "sd": 1}[statistic]
+    return {g: pair[column] for g, pair in zip(STEERING_GAINS, TABLE_4_1[speed], strict=True)}

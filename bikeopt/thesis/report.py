@@ -89,7 +89,7 @@ def _median_pct(values) -> str:
 
 
 def _by_speed(rows) -> dict:
-    return {r.problem["speed"]: (r, truth) for r, truth in rows}
+    return {r.problem.speed: (r, truth) for r, truth in rows}
 
 
 def lateral_section(part, table, rows, truths) -> list[str]:
@@ -97,7 +97,7 @@ def lateral_section(part, table, rows, truths) -> list[str]:
     lines = [f"## Table {part.table}: {part.title}", ""]
     paired = defaultdict(list)
     for (_, r), truth in zip(rows, truths, strict=True):
-        paired[r.problem["condition"]].append((r, truth))
+        paired[r.problem.condition].append((r, truth))
     for cond in thesis.CONDITIONS:
         ours = _by_speed(paired.get(cond, []))
         with_truth = cond == "haptics-on" and part.stem == "vdrop_lateral"
@@ -207,7 +207,7 @@ def table_4_1_section(part, rows, truths) -> list[str]:
     by_speed = defaultdict(list)
     for (_, r), truth in zip(rows, truths, strict=True):
         if r.succeeded:
-            by_speed[r.problem["speed"]].append((r, truth))
+            by_speed[r.problem.speed].append((r, truth))
     gaps = []
     for speed, published in sorted(thesis.TABLE_4_1.items()):
         group = by_speed.get(speed, [])

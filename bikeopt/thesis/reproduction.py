@@ -10,19 +10,24 @@ Everything is resumable: finished fits are kept, so the command can be stopped a
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
 from collections import defaultdict
 from dataclasses import dataclass, replace
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.batch.outputs import write_outputs
+from bikeopt.batch.runner import prepare_data, run_batch
 from bikeopt.batch.store import TaskStore, durable_write
 from bikeopt.batch.tasks import expand
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.fit import vaf_energy
+from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.thesis.report import render
 
 
 @dataclass(frozen=True)
@@ -70,23 +75,34 @@ class Plan:
         return self.out / part.stem
 
 
-def plan(problems="problems", out="results/reproduction", only=None, changes=None,
+def problems_folder() -> Path:
+    """The folder of the thesis's problem files installed with bikeopt (``bikeopt.problems``)."""
+    return Path(resources.files("bikeopt.problems"))
+
+
+def plan(problems=None, out="results/reproduction", only=None, changes=None,
          figure: bool = True, provenance: dict | None = None) -> Plan:
     """The tasks of the reproduction.
 
     Parameters
     ----------
-    problems : str or Path
-        Folder of the thesis's problem files.
+    problems : str or Path, optional
+        Folder of the thesis's problem files (default :func:`problems_folder`).
     out : str or Path
         Root output folder.
     only : sequence of str, optional
         Problem file stems or table numbers (``3.4``, ``D.1``) to include; default all.
     changes : dict, optional
-        Problem fields to change in every task (``starts``, ``seed``).
-    """
-    from bikeopt.estimation.problem import load_problem_file
+        Fit settings to change in every task (``starts``, ``seed``).
+    figure : bool
+        Render each fit's figure.
+    provenance : dict, optional
+        Stored in every result.
 
+    Returns
+    -------
+    Plan
+    """
     parts = PARTS
     if only:
         known = {p.stem for p in PARTS} | {p.table for p in PARTS}
@@ -96,9 +112,10 @@ def plan(problems="problems", out="results/reproduction", only=None, changes=Non
                                     f"{', '.join(p.table + ' (' + p.stem + ')' for p in PARTS)}")
         parts = tuple(p for p in PARTS if p.stem in only or p.table in only)
     out = Path(out)
+    folder = Path(problems) if problems is not None else problems_folder()
     tasks, outs = [], {}
     for part in parts:
-        pfile = load_problem_file(Path(problems) / f"{part.stem}.py")
+        pfile = load_problem_file(folder / f"{part.stem}.py")
         tasks += expand(pfile, changes=changes, figure=figure, provenance=provenance)
         outs[str(pfile.path)] = out / part.stem
     tasks = [replace(t, index=k) for k, t in enumerate(tasks)]
@@ -106,13 +123,26 @@ def plan(problems="problems", out="results/reproduction", only=None, changes=Non
 
 
 def collect(p: Plan) -> dict:
-    """Valid stored results of every part: ``stem -> [(task, FitResult)]`` in task order."""
+    """Valid stored results of every part, fitted to the data as it is now.
+
+    Parameters
+    ----------
+    p : Plan
+
+    Returns
+    -------
+    dict
+        ``stem -> [(task, FitResult)]`` in task order.
+    """
+    tasks = prepare_data(p.tasks)
     found = {}
     for part in p.parts:
         store = TaskStore(p.folder(part))
         rows = []
-        for t in p.tasks_of(part):
-            check = store.check(t)
+        for t in tasks:
+            if Path(t.source).stem != part.stem:
+                continue
+            check = store.check(t, t.products.dataset if t.products else None)
             if check.state == "done":
                 rows.append((t, check.result))
         found[part.stem] = rows
@@ -122,9 +152,6 @@ def collect(p: Plan) -> dict:
 def run(p: Plan, spec: ExecutorSpec | None = None, resume: bool = True, progress: bool = True,
         figures: bool = True, log=sys.stderr):
     """Fit every task of ``p`` (one batch) and write each part's tables and figures."""
-    from bikeopt.batch.outputs import write_outputs
-    from bikeopt.batch.runner import run_batch
-
     summary = run_batch(list(p.tasks), p.outs, spec, resume=resume, progress=progress, log=log)
     for part, rows in collect(p).items():
         if rows:
@@ -152,8 +179,6 @@ def validation_vafs(problem, estimates: dict) -> dict:
         ``vaf`` (energy form, eq. 3.13, [%], by ``phi``, ``delta``, ``psi``) and ``data``
         (rider, runs of the validation subset).
     """
-    from bikeopt.estimation.fit import vaf_energy
-
     validation = problem.with_changes(data=replace(problem.data, subset="validation"))
     cost, info = validation.build()
     missing = [g for g in cost.free if g not in estimates]
@@ -180,35 +205,49 @@ def table_3_1(p: Plan, found: dict) -> list[dict]:
     return rows
 
 
-@functools.lru_cache(maxsize=4)
-def _truth_file(dataset: str, fir: str | None) -> dict:
-    """``truth.json`` of a dataset, found through its FIR results (no signal is loaded)."""
-    from bikeopt.estimation.experiment import fir_folder
-
-    summary = json.loads((fir_folder(dataset, fir) / "fir.json").read_text())
-    path = Path(summary["dataset"]["path"]) / "truth.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
+def _truth_file(result) -> dict:
+    """``truth.json`` of the dataset a result was fitted to ({} if it has none)."""
+    path = result.diagnostics.get("data", {}).get("path")
+    file = Path(path) / "truth.json" if path else None
+    return json.loads(file.read_text()) if file is not None and file.is_file() else {}
 
 
 def truth_of(result) -> dict | None:
-    """The gains that generated the fitted run (synthetic data), or None."""
-    data = result.problem["data"]
+    """The gains that generated the fitted run (synthetic data), or None.
+
+    Parameters
+    ----------
+    result : FitResult
+
+    Returns
+    -------
+    dict or None
+    """
     runs = result.diagnostics.get("data", {}).get("runs") or []
-    truth = _truth_file(data["dataset"], data.get("fir"))
+    truth = _truth_file(result)
     if not runs or runs[0] not in truth.get("runs", {}):
         return None
     return dict(truth["runs"][runs[0]]["gains"])
 
 
 def generator_settings(found: dict) -> dict:
-    """Generator settings of the datasets behind the stored fits, by dataset name."""
+    """Generator settings of the datasets behind the stored fits, by dataset name.
+
+    Parameters
+    ----------
+    found : dict
+        From :func:`collect`.
+
+    Returns
+    -------
+    dict
+    """
     settings = {}
     for rows in found.values():
         for _, r in rows[:1]:
-            data = r.problem["data"]
-            truth = _truth_file(data["dataset"], data.get("fir"))
+            truth = _truth_file(r)
             if truth:
-                settings[data["dataset"]] = truth.get("generator", {}).get("settings", {})
+                settings[r.problem.data.dataset] = truth.get("generator", {}).get("settings", {})
     return settings
 
 
@@ -221,7 +260,7 @@ def estimate(p: Plan, found: dict, workers: int) -> list[str]:
     seconds = defaultdict(list)
     for rows in found.values():
         for _, r in rows:
-            key = (r.problem["model"], r.problem["condition"])
+            key = (r.problem.model, r.problem.condition)
             seconds[key].append(r.diagnostics.get("wall_seconds") or np.nan)
     by_model = defaultdict(list)
     for (model, _), s in seconds.items():
@@ -253,8 +292,6 @@ def estimate(p: Plan, found: dict, workers: int) -> list[str]:
 
 def write_report(p: Plan, found: dict, rows_3_1: list, summary=None) -> Path:
     """Write ``OUT/report.md`` (see :mod:`bikeopt.thesis.report`)."""
-    from bikeopt.thesis.report import render
-
     truths = {part.stem: [truth_of(r) for _, r in found.get(part.stem, [])] for part in p.parts}
     text = render(p, found, truths, rows_3_1, generator_settings(found), summary)
     return durable_write(p.out / "report.md", text.encode())

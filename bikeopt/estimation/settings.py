@@ -1,0 +1,95 @@
+"""How a fit is solved, apart from what it solves: starts, seed, tolerances, IPOPT options.
+
+One frozen object (python-control's ``config`` idea: settings in one place, not spread over
+the problem), passed to :func:`bikeopt.estimation.fit.fit` and recorded in every result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+from bikeopt.errors import BikeoptInputError
+
+
+def _whole(name: str, value, low: int, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise BikeoptInputError(name, value, f"a whole number >= {low}", where)
+    return value
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Settings of an IPOPT multistart fit.
+
+    Attributes
+    ----------
+    starts : int
+        IPOPT starts from seeded space-filling stable points (16: the thesis's population of
+        ten times the gains gave the GA comparable coverage; docs/decisions.md).
+    seed : int
+        Seed of the starts (non-negative).
+    tolerance : float
+        Relative cost difference within which a start counts as having reached the best cost.
+    ipopt : tuple of (str, object)
+        IPOPT options overriding bikeopt's defaults (``bikeopt.estimation.ipopt.solve``),
+        e.g. ``(("ipopt.max_iter", 500),)``.
+    max_rounds : int
+        Latin-hypercube rounds tried when looking for stable starts.
+    """
+
+    starts: int = 16
+    seed: int = 0
+    tolerance: float = 1e-6
+    ipopt: tuple = ()
+    max_rounds: int = 200
+
+    def __post_init__(self):
+        where = "fit settings"
+        _whole("starts", self.starts, 1, where)
+        _whole("seed", self.seed, 0, where)
+        _whole("max_rounds", self.max_rounds, 1, where)
+        if not (isinstance(self.tolerance, (int, float)) and math.isfinite(self.tolerance)
+                and self.tolerance > 0):
+            raise BikeoptInputError("tolerance", self.tolerance, "a relative tolerance > 0",
+                                    where)
+        try:
+            pairs = tuple((str(k), v) for k, v in dict(self.ipopt).items())
+        except (TypeError, ValueError):
+            raise BikeoptInputError("ipopt", self.ipopt, "IPOPT options as (name, value) "
+                                    "pairs or a dict", where) from None
+        object.__setattr__(self, "ipopt", pairs)
+
+    def with_changes(self, **changes) -> FitSettings:
+        """A copy with some fields replaced (validated again).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value.
+
+        Returns
+        -------
+        FitSettings
+        """
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """The fields, JSON-ready."""
+        data = asdict(self)
+        data["ipopt"] = dict(self.ipopt)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> FitSettings:
+        """The inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : dict
+
+        Returns
+        -------
+        FitSettings
+        """
+        return cls(**{**data, "ipopt": tuple(dict(data.get("ipopt", {})).items())})

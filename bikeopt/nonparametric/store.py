@@ -1,0 +1,202 @@
+"""FIR results as a verified, content-addressed product, and the folders ``bikeopt fir`` writes.
+
+A folder of FIR results (``fir.json``, ``irfs.npz``, ``nonparametric.npz``, see
+:mod:`bikeopt.nonparametric.results`) records in ``fir.json`` the content digest of the dataset
+it was computed from (:func:`bikeopt.data.identity.dataset_digest`) and the SHA-256 of each of
+its arrays. :class:`FirResults` opens such a folder and checks each array file against its
+recorded hash when it is first read, so a truncated or edited file is named, never used.
+
+:func:`fir_results` is the cached route: the product ``fir`` keyed by the dataset digest, the
+:class:`~bikeopt.nonparametric.identify.FirSettings` and the rate of the stored outputs.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bikeopt.data.identity import dataset_digest
+from bikeopt.data.loader import load_dataset
+from bikeopt.errors import BikeoptInputError
+from bikeopt.nonparametric.groups import analyse_riders
+from bikeopt.nonparametric.identify import FirSettings, identify_runs
+from bikeopt.nonparametric.results import IRFS, NONPARAMETRIC, SUMMARY, write_results
+from bikeopt.products import file_sha256, obtain
+
+NP_RATE = 200.0
+"""Default rate of the stored non-parametric outputs [Hz]: the gray-box fits' rate."""
+
+
+@dataclass(frozen=True, eq=False)
+class FirResults:
+    """An opened folder of FIR results.
+
+    Attributes
+    ----------
+    folder : Path
+    summary : dict
+        The parsed ``fir.json``.
+    """
+
+    folder: Path
+    summary: dict
+    _checked: set = field(default_factory=set, init=False, repr=False, compare=False)
+
+    @classmethod
+    def open(cls, folder, dataset: str | None = None) -> FirResults:
+        """Open ``folder`` (written by ``bikeopt fir`` or the cache).
+
+        Parameters
+        ----------
+        folder : str or Path
+        dataset : str, optional
+            Content digest the results must come from (refused otherwise).
+
+        Returns
+        -------
+        FirResults
+        """
+        folder = Path(folder)
+        path = folder / SUMMARY
+        if not path.is_file():
+            raise BikeoptInputError("fir", str(folder), "a folder written by 'bikeopt fir' "
+                                    f"(it has no {SUMMARY})")
+        try:
+            summary = json.loads(path.read_text())
+            recorded = summary["dataset"].get("digest")
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError,
+                AttributeError) as exc:
+            raise BikeoptInputError("file", str(path), f"the readable {SUMMARY} of a "
+                                    f"'bikeopt fir' folder ({type(exc).__name__}: {exc})"
+                                    ) from None
+        if dataset is not None and recorded != dataset:
+            raise BikeoptInputError("fir", str(folder), f"FIR results of the dataset fitted "
+                                    f"(content digest {dataset[:16]}...); these come from "
+                                    f"{(recorded or 'an unrecorded dataset')[:16]}...")
+        return cls(folder, summary)
+
+    @property
+    def dataset_digest(self) -> str | None:
+        """Content digest of the dataset the results were computed from."""
+        return self.summary["dataset"].get("digest")
+
+    def file(self, name: str) -> Path:
+        """Path of one of the array files, checked against its recorded SHA-256 once.
+
+        Parameters
+        ----------
+        name : {"irfs.npz", "nonparametric.npz"}
+
+        Returns
+        -------
+        Path
+        """
+        path = self.folder / name
+        if name not in self._checked:
+            recorded = {f["file"]: f.get("sha256") for f in self.summary.get("files", {})
+                        .values() if isinstance(f, dict)}
+            if not path.is_file():
+                raise BikeoptInputError("file", str(path), f"the {name} that {SUMMARY} lists")
+            if recorded.get(name) and file_sha256(path) != recorded[name]:
+                raise BikeoptInputError("file", str(path), f"the {name} whose SHA-256 "
+                                        f"{SUMMARY} records (it changed after it was written); "
+                                        "delete the folder or run 'bikeopt fir' again")
+            self._checked.add(name)
+        return path
+
+    def nonparametric(self) -> tuple[float, np.ndarray, dict]:
+        """The stored non-parametric outputs.
+
+        Returns
+        -------
+        sample_rate : float
+            [Hz].
+        time : ndarray, shape (N,)
+            [s].
+        outputs : dict
+            ``outputs[run_id][name]`` for ``w`` and every identified output, shape (N,).
+        """
+        path = self.file(NONPARAMETRIC)
+        try:
+            with np.load(path) as data:
+                rate = float(data["sample_rate"])
+                time = data["time"]
+                outputs: dict = {}
+                for key in data.files:
+                    if "/" in key:
+                        run_id, name = key.rsplit("/", 1)
+                        outputs.setdefault(run_id, {})[name] = data[key]
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise BikeoptInputError("file", str(path), f"a readable {NONPARAMETRIC} "
+                                    f"({type(exc).__name__}: {exc})") from None
+        return rate, time, outputs
+
+    def filtered_irfs(self, run_id: str) -> dict:
+        """The filtered IRFs of one run, by output.
+
+        Parameters
+        ----------
+        run_id : str
+
+        Returns
+        -------
+        dict of str -> ndarray, shape (taps,)
+        """
+        path = self.file(IRFS)
+        prefix = f"filtered/{run_id}/"
+        try:
+            with np.load(path) as arrays:
+                irfs = {k[len(prefix):]: arrays[k] for k in arrays.files if k.startswith(prefix)}
+        except (OSError, ValueError) as exc:
+            raise BikeoptInputError("file", str(path), f"a readable {IRFS} "
+                                    f"({type(exc).__name__}: {exc})") from None
+        if not irfs:
+            raise BikeoptInputError("run_id", run_id, f"a run with IRFs in {path}")
+        return irfs
+
+
+def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: float = NP_RATE,
+                *, cache=None, progress: bool = True, digest: str | None = None,
+                log=None) -> FirResults:
+    """FIR results of the dataset at ``dataset_path``, computed once into the cache.
+
+    Parameters
+    ----------
+    dataset_path : str or Path
+        Dataset folder.
+    settings : FirSettings, optional
+        Default: the thesis's (3.08 s IRFs, 10 Hz low-pass, 60 % exclusion threshold).
+    np_rate : float
+        Rate of the stored non-parametric outputs [Hz].
+    cache : str or Path, optional
+        Cache folder (default :func:`bikeopt.runtime.cache_root`).
+    progress : bool
+        Progress bar while the FIR step runs.
+    digest : str, optional
+        The dataset's content digest, if already known.
+    log : file, optional
+        Where computing the FIR step is announced (default stderr).
+
+    Returns
+    -------
+    FirResults
+    """
+    settings = settings or FirSettings()
+    digest = digest or dataset_digest(dataset_path)
+    inputs = {"dataset": digest, "settings": settings.to_json(), "np_rate": float(np_rate)}
+
+    def make(folder: Path) -> None:
+        print(f"bikeopt: FIR identification of {dataset_path} (once; the results are kept in "
+              "the cache)", file=log or sys.stderr)
+        dataset = load_dataset(dataset_path)
+        firset = identify_runs(dataset, settings, progress=progress)
+        write_results(folder, firset, analyse_riders(firset, dataset), dataset, np_rate,
+                      digest=digest)
+
+    product = obtain("fir", inputs, make, root=cache,
+                     describe=f"the FIR results of {dataset_path}")
+    return FirResults.open(product.folder, digest)

@@ -1,0 +1,271 @@
+"""Derived data products, addressed by the content of what made them.
+
+Everything bikeopt derives and keeps (generated datasets, resampled copies, FIR results and
+non-parametric outputs, compiled step maps) is a *product*: a folder below
+``<cache>/products/<kind>/`` named by the SHA-256 key of
+
+- the product kind and its format version,
+- the bikeopt version,
+- its inputs: content hashes of the data it was made from and every setting that shapes it
+  (a JSON-serialisable dict given by the caller).
+
+A product folder holds its files and ``product.json`` (kind, key, inputs, and the SHA-256 of
+every file). :func:`obtain` returns a product only after checking that record and every file's
+hash; a product that does not verify (a truncated file, an edit, a half-copied folder) is
+rebuilt, with a message naming it, and never used. Products are built in a temporary folder and
+renamed into place, so a killed build leaves nothing that looks complete, and two processes
+building the same product at once both end with one verified copy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import json
+import os
+import shutil
+import sys
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bikeopt import __version__
+from bikeopt.errors import BikeoptInputError
+from bikeopt.runtime import cache_root
+
+RECORD = "product.json"
+"""The record of a product folder."""
+
+FORMAT = 1
+"""Version of the product layout; part of every key."""
+
+
+def canonical_json(obj) -> bytes:
+    """Canonical JSON bytes (sorted keys, no whitespace, no NaN) of ``obj``.
+
+    Parameters
+    ----------
+    obj : object
+        JSON-serialisable.
+
+    Returns
+    -------
+    bytes
+    """
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def product_key(kind: str, inputs: dict) -> str:
+    """The SHA-256 key of a product of ``kind`` made from ``inputs``.
+
+    Parameters
+    ----------
+    kind : str
+        Product kind (``fir``, ``resampled``, ``synthetic``, ``compiled``).
+    inputs : dict
+        Content hashes and settings; JSON-serialisable.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    return hashlib.sha256(canonical_json({"format": FORMAT, "kind": kind, "bikeopt": __version__,
+                                          "inputs": inputs})).hexdigest()
+
+
+def file_sha256(path) -> str:
+    """SHA-256 of a file's bytes.
+
+    Remembered within the process by the file's identity and change times (device, inode,
+    size, modification and status-change times in ns), so hashing the same unchanged file twice
+    costs a ``stat``; any write changes the status-change time, which a user cannot set back.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    str
+    """
+    st = os.stat(path)
+    return _hash_file(os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns,
+                      st.st_ctime_ns)
+
+
+@functools.lru_cache(maxsize=4096)
+def _hash_file(path: str, *identity) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 22), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class Product:
+    """A verified product folder.
+
+    Attributes
+    ----------
+    kind : str
+    key : str
+        SHA-256 of kind, format, bikeopt version and inputs.
+    folder : Path
+    inputs : dict
+        What it was made from.
+    files : dict
+        Relative file name -> SHA-256, every file of the folder but the record.
+    """
+
+    kind: str
+    key: str
+    folder: Path
+    inputs: dict = field(compare=False)
+    files: dict = field(compare=False)
+
+    def path(self, name: str) -> Path:
+        """Path of one of the product's files.
+
+        Parameters
+        ----------
+        name : str
+            Relative name, a key of :attr:`files`.
+
+        Returns
+        -------
+        Path
+        """
+        if name not in self.files:
+            raise BikeoptInputError("file", name, f"one of the files of the {self.kind} product "
+                                    f"{self.folder}: {sorted(self.files)[:8]}")
+        return self.folder / name
+
+
+def folder_of(kind: str, key: str, root=None) -> Path:
+    """Where the product of ``kind`` with ``key`` lives below the cache (``root`` or
+    :func:`bikeopt.runtime.cache_root`).
+
+    Parameters
+    ----------
+    kind : str
+    key : str
+    root : str or Path, optional
+
+    Returns
+    -------
+    Path
+    """
+    return Path(root or cache_root()) / "products" / kind / key[:32]
+
+
+def verify(folder, kind: str, key: str) -> tuple[Product | None, str]:
+    """Check a product folder against its record.
+
+    Parameters
+    ----------
+    folder : str or Path
+    kind, key : str
+        What the folder must hold.
+
+    Returns
+    -------
+    product : Product or None
+        The product when it verifies.
+    reason : str
+        Why it does not (``"missing"`` when there is no folder).
+    """
+    folder = Path(folder)
+    record_path = folder / RECORD
+    if not record_path.is_file():
+        return None, "missing" if not folder.exists() else f"{RECORD} is missing"
+    try:
+        record = json.loads(record_path.read_text())
+        files = dict(record["files"])
+        if record["kind"] != kind or record["key"] != key:
+            return None, f"{RECORD} describes another product ({record['kind']} {record['key']})"
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+        return None, f"{RECORD} is unreadable ({type(exc).__name__}: {exc})"
+    for name, digest in files.items():
+        path = folder / name
+        if not path.is_file():
+            return None, f"{name} is missing"
+        if file_sha256(path) != digest:
+            return None, f"{name} does not match its recorded SHA-256"
+    present = {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()}
+    extra = sorted(present - set(files) - {RECORD})
+    if extra:
+        return None, f"{extra[0]} is not part of the product"
+    return Product(kind, key, folder, dict(record.get("inputs", {})), files), ""
+
+
+def _seal(tmp: Path, kind: str, key: str, inputs: dict) -> None:
+    files = {p.relative_to(tmp).as_posix(): file_sha256(p)
+             for p in sorted(tmp.rglob("*")) if p.is_file()}
+    record = {"kind": kind, "key": key, "bikeopt": __version__, "format": FORMAT,
+              "inputs": inputs, "files": files}
+    (tmp / RECORD).write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+
+
+def obtain(kind: str, inputs: dict, make, *, root=None, describe: str = "",
+           log=None) -> Product:
+    """The verified product of ``kind`` made from ``inputs``, built with ``make`` if needed.
+
+    Parameters
+    ----------
+    kind : str
+    inputs : dict
+        Content hashes and settings (the key).
+    make : callable
+        ``make(folder)`` writes the product's files into the (new, empty) ``folder``.
+    root : str or Path, optional
+        Cache folder (default :func:`bikeopt.runtime.cache_root`).
+    describe : str
+        What the product is, for messages.
+    log : file, optional
+        Where a rebuild of a product that did not verify is reported (default stderr).
+
+    Returns
+    -------
+    Product
+    """
+    key = product_key(kind, inputs)
+    folder = folder_of(kind, key, root)
+    product, reason = verify(folder, kind, key)
+    if product is not None:
+        return product
+    if reason != "missing":
+        print(f"bikeopt: {describe or kind} at {folder} does not verify ({reason}); "
+              "rebuilding it", file=log or sys.stderr)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = folder.with_name(f".{folder.name}.tmp{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    tmp.mkdir()
+    try:
+        make(tmp)
+        _seal(tmp, kind, key, inputs)
+        # Another process may have finished the same product first: keep a copy that verifies.
+        if verify(folder, kind, key)[0] is None:
+            _discard(folder)
+            with contextlib.suppress(OSError):  # lost a race with an identical product
+                os.rename(tmp, folder)
+    finally:
+        _discard(tmp)
+    product, reason = verify(folder, kind, key)
+    if product is None:
+        raise BikeoptInputError("cache", str(folder), f"a product that verifies after it was "
+                                f"built ({reason}; is the cache folder writable and not full?)")
+    return product
+
+
+def _discard(folder: Path) -> None:
+    """Remove a folder (moved aside first, so a reader never sees it half-deleted)."""
+    if not folder.exists():
+        return
+    aside = folder.with_name(f".{folder.name}.old{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    try:
+        os.rename(folder, aside)
+    except OSError:
+        return
+    shutil.rmtree(aside, ignore_errors=True)
