@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from bikeopt.sensors import calibration, pipeline, rawlog, synthetic
+from bikeopt.sensors import calibration, rawlog, states, synthetic
 from bikeopt.sensors.truth import demo_truth
 
 
@@ -23,7 +23,7 @@ def raw_rides(rides, seed: int, duration: float = 40.0, lead_in: float = 2.0):
     model = synthetic.SensorModel(magnetometer=False)
     rng = np.random.default_rng(seed)
     mis = calibration.from_static_logs(*synthetic.static_logs(model, rng=rng))
-    cal = pipeline.SensorCalibration(mis, imu_position=model.imu_position)
+    cal = states.SensorCalibration(mis, imu_position=model.imu_position)
     out = []
     for truth_seed, speed, condition in rides:
         truth = demo_truth(truth_seed, duration, speed, condition).shifted(lead_in)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensors import kalman, orientation
+from bikeopt.sensors import fusion, kalman, pseudoroll
 
 
 def _batch(rate, z, dt, q, qb, r, m0, p0):
@@ -63,8 +63,8 @@ def test_kalman_roll_smooth_is_the_same_smoother():
     z = rng.normal(0.0, 0.1, n)
     p0 = np.diag([1e-3, 1e-4])
     x, _ = _batch(gyro[:, 0], z, dt, 1e-2, 1e-3, 0.02, np.zeros(2), p0)
-    out = orientation.kalman_roll(gyro, orientation.PseudoRoll(z, z), dt, 1e-2, 1e-3, 0.02,
-                                  p0=p0, smooth=True)
+    out = fusion.kalman_roll(gyro, pseudoroll.PseudoRoll(z, z), dt, 1e-2, 1e-3, 0.02,
+                             p0=p0, smooth=True)
     np.testing.assert_allclose(out.phi, x[:, 0], atol=1e-12)
 
 
@@ -78,7 +78,7 @@ def test_heading_filter_finds_a_rate_bias_and_tracks_the_heading():
     psidot = np.gradient(psi, dt)
     rate = psidot + 0.01 + rng.normal(0, 0.005, t.size)
     psi_mag = psi + 0.7 + rng.normal(0, 0.0156, t.size)
-    est = orientation.kalman_heading(rate, psi_mag, dt, 2.5e-8, 1e-10, 2.4e-4, 0.05)
+    est = fusion.kalman_heading(rate, psi_mag, dt, 2.5e-8, 1e-10, 2.4e-4, 0.05)
     assert est.bias[-1] == pytest.approx(0.01, rel=0.01)
     err = est.angle - 0.7 - psi
     # Random walk of the gyroscope against the magnetometer's noise: the steady-state error
@@ -91,8 +91,8 @@ def test_smoother_needs_process_noise():
     with pytest.raises(BikeoptInputError, match="q_bias"):
         kalman.angle_bias_kalman(z, z, z, 1e-3, 1e-3, 0.0, 0.1, smooth=True)
     with pytest.raises(BikeoptInputError, match="q_phi"):
-        orientation.kalman_roll(np.zeros((10, 3)), orientation.PseudoRoll(z, z), 1e-3,
-                                q_phi=0.0, smooth=True)
+        fusion.kalman_roll(np.zeros((10, 3)), pseudoroll.PseudoRoll(z, z), 1e-3,
+                           q_phi=0.0, smooth=True)
 
 
 def test_measurement_shape_must_match_the_rate():
@@ -102,6 +102,6 @@ def test_measurement_shape_must_match_the_rate():
 
 def test_heading_filter_validation():
     with pytest.raises(BikeoptInputError, match="psi_mag"):
-        orientation.kalman_heading(np.zeros(0), np.zeros(0), 1e-3, 1e-8, 1e-10, 1e-3, 1e-4)
+        fusion.kalman_heading(np.zeros(0), np.zeros(0), 1e-3, 1e-8, 1e-10, 1e-3, 1e-4)
     with pytest.raises(BikeoptInputError, match="bias_std"):
-        orientation.kalman_heading(np.zeros(5), np.zeros(5), 1e-3, 1e-8, 1e-10, 1e-3, -1.0)
+        fusion.kalman_heading(np.zeros(5), np.zeros(5), 1e-3, 1e-8, 1e-10, 1e-3, -1.0)

@@ -14,7 +14,7 @@ from scipy.integrate import cumulative_trapezoid
 from sensor_rides import raw_rides
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensors import calibration, orientation, pipeline, rawlog, synthetic
+from bikeopt.sensors import calibration, pseudoroll, rawlog, states, synthetic
 from bikeopt.sensors.kinematics import body_rates, kinematic_roll, rotation_xyz, specific_force
 from bikeopt.sensors.truth import demo_truth
 
@@ -49,7 +49,7 @@ def test_kinematic_roll_inverts_the_imu_kinematics_exactly():
     f = specific_force(v, vd, phi, phid, phidd, psid, psidd, R_IMU)
     np.testing.assert_allclose(kinematic_roll(w, wd, f, v, R_IMU), phi, atol=1e-12)
     # The steady-turn roll of eq. B.5 assumes the force balance this motion does not have.
-    assert np.max(np.abs(orientation.speed_roll(w[:, 2], v) - phi)) > 0.1
+    assert np.max(np.abs(pseudoroll.speed_roll(w[:, 2], v) - phi)) > 0.1
 
 
 def test_kinematic_roll_against_finite_differences_of_the_imu_position():
@@ -77,7 +77,7 @@ def test_angular_acceleration_of_a_noisy_gyroscope():
     w = 2 * np.pi * 1.5
     gyro = np.stack([0.2 * np.sin(w * t), 0.1 * np.cos(w * t), 0 * t], -1)
     exact = np.stack([0.2 * w * np.cos(w * t), -0.1 * w * np.sin(w * t), 0 * t], -1)
-    est = orientation.angular_acceleration(t, gyro + rng.normal(0, 0.005, gyro.shape))
+    est = pseudoroll.angular_acceleration(t, gyro + rng.normal(0, 0.005, gyro.shape))
     inner = slice(100, -100)
     for axis in (0, 1):
         assert np.sqrt(np.mean((est - exact)[inner, axis] ** 2)) < 0.15
@@ -114,10 +114,10 @@ def test_kinematic_pseudo_roll_has_no_slow_error_during_pulls(rides):
         gyro = mis.to_bicycle(log.vectors(rawlog.GYROSCOPE))
         gyro = gyro - gyro[:2000].mean(axis=0)
         accel = mis.to_bicycle(log.vectors(rawlog.ACCELEROMETER))
-        rate = orientation.angular_acceleration(log.time, gyro)
-        kin = orientation.PseudoRoll.build(gyro, log["velocity_ms"], accel, "kinematic",
-                                           gyro_rate=rate, position=cal.imu_position)
-        thesis = orientation.PseudoRoll.build(gyro, log["velocity_ms"])
+        rate = pseudoroll.angular_acceleration(log.time, gyro)
+        kin = pseudoroll.PseudoRoll.build(gyro, log["velocity_ms"], accel, "kinematic",
+                                          gyro_rate=rate, position=cal.imu_position)
+        thesis = pseudoroll.PseudoRoll.build(gyro, log["velocity_ms"])
         slow_kin = _slow_error_deg(kin.fused(truth.phi) - truth.phi)
         slow_thesis = _slow_error_deg(thesis.fused(truth.phi) - truth.phi)
         assert slow_kin < 0.03
@@ -128,10 +128,10 @@ def test_default_roll_within_a_few_hundredths_of_a_degree(rides):
     # Default conversion (kinematic pseudo measurement, Kalman smoother) against the truth,
     # and against the thesis's pseudo measurement in the same smoother with its own tuning.
     for truth, log, cal in rides:
-        phi = pipeline.estimate_states(log, cal, pipeline.Settings(heading="linear"),
-                                       quiet=2.0).signals["phi"]
-        thesis = pipeline.estimate_states(
-            log, cal, pipeline.Settings(heading="linear", roll_pseudo="sanjurjo"),
+        phi = states.estimate_states(log, cal, states.Settings(heading="linear"),
+                                     quiet=2.0).signals["phi"]
+        thesis = states.estimate_states(
+            log, cal, states.Settings(heading="linear", roll_pseudo="sanjurjo"),
             quiet=2.0).signals["phi"]
         err = _rms_deg((phi - truth.phi)[2000:])
         assert err < 0.05
@@ -147,9 +147,9 @@ def test_noise_free_kinematic_pseudo_roll_is_unbiased():
     mis = calibration.from_static_logs(*synthetic.static_logs(model))
     gyro = mis.to_bicycle(log.vectors(rawlog.GYROSCOPE) - np.asarray(model.gyro_bias))
     accel = mis.to_bicycle(log.vectors(rawlog.ACCELEROMETER))
-    pseudo = orientation.PseudoRoll.build(
+    pseudo = pseudoroll.PseudoRoll.build(
         gyro, log["velocity_ms"], accel, "kinematic",
-        gyro_rate=orientation.angular_acceleration(log.time, gyro),
+        gyro_rate=pseudoroll.angular_acceleration(log.time, gyro),
         position=model.imu_position)
     err = pseudo.primary - truth.phi
     assert abs(math.degrees(err.mean())) < 1e-3
@@ -165,52 +165,52 @@ def _inputs(n=20):
 def test_kinematic_pseudo_needs_the_imu_position():
     gyro, rate, accel = _inputs()
     with pytest.raises(BikeoptInputError, match="position"):
-        orientation.PseudoRoll.build(gyro, 4.0, accel, "kinematic", gyro_rate=rate)
+        pseudoroll.PseudoRoll.build(gyro, 4.0, accel, "kinematic", gyro_rate=rate)
     with pytest.raises(BikeoptInputError, match="position"):
-        orientation.PseudoRoll.build(gyro, 4.0, accel, "kinematic", gyro_rate=rate,
-                                     position=[0.3, -0.9])
+        pseudoroll.PseudoRoll.build(gyro, 4.0, accel, "kinematic", gyro_rate=rate,
+                                    position=[0.3, -0.9])
 
 
 def test_kinematic_pseudo_needs_the_accelerometer_and_gyro_rate():
     gyro, rate, accel = _inputs()
     with pytest.raises(BikeoptInputError, match="accel"):
-        orientation.PseudoRoll.build(gyro, 4.0, None, "kinematic", gyro_rate=rate,
-                                     position=R_IMU)
+        pseudoroll.PseudoRoll.build(gyro, 4.0, None, "kinematic", gyro_rate=rate,
+                                    position=R_IMU)
     with pytest.raises(BikeoptInputError, match="gyro_rate"):
-        orientation.PseudoRoll.build(gyro, 4.0, accel, "kinematic", position=R_IMU)
+        pseudoroll.PseudoRoll.build(gyro, 4.0, accel, "kinematic", position=R_IMU)
     with pytest.raises(BikeoptInputError, match="accel"):
-        orientation.PseudoRoll.build(gyro, 4.0, accel[:-1], "kinematic", gyro_rate=rate,
-                                     position=R_IMU)
+        pseudoroll.PseudoRoll.build(gyro, 4.0, accel[:-1], "kinematic", gyro_rate=rate,
+                                    position=R_IMU)
 
 
 def test_kinematic_pseudo_needs_the_speed():
     gyro, rate, accel = _inputs()
     with pytest.raises(BikeoptInputError, match="speed"):
-        orientation.PseudoRoll.build(gyro, None, accel, "kinematic", gyro_rate=rate,
-                                     position=R_IMU)
+        pseudoroll.PseudoRoll.build(gyro, None, accel, "kinematic", gyro_rate=rate,
+                                    position=R_IMU)
     with pytest.raises(BikeoptInputError, match="speed"):
-        orientation.PseudoRoll.build(gyro, np.ones(7), accel, "kinematic", gyro_rate=rate,
-                                     position=R_IMU)
+        pseudoroll.PseudoRoll.build(gyro, np.ones(7), accel, "kinematic", gyro_rate=rate,
+                                    position=R_IMU)
 
 
 def test_unknown_pseudo_source():
     gyro, _, _ = _inputs()
     with pytest.raises(BikeoptInputError, match="source"):
-        orientation.PseudoRoll.build(gyro, 4.0, source="gps")
+        pseudoroll.PseudoRoll.build(gyro, 4.0, source="gps")
 
 
 def test_conversion_without_imu_position_names_the_manifest_field(rides):
     truth, log, cal = rides[0]
-    bare = pipeline.SensorCalibration(cal.misalignment)
+    bare = states.SensorCalibration(cal.misalignment)
     with pytest.raises(BikeoptInputError, match="calibration.imu_position"):
-        pipeline.estimate_states(log, bare, pipeline.Settings(heading="linear"), quiet=2.0)
+        states.estimate_states(log, bare, states.Settings(heading="linear"), quiet=2.0)
     # The thesis's pseudo measurement and the offline methods do not need it.
-    for settings in (pipeline.Settings(heading="linear", roll_pseudo="sanjurjo"),
-                     pipeline.Settings(heading="linear", roll="linear")):
-        phi = pipeline.estimate_states(log, bare, settings, quiet=2.0).signals["phi"]
+    for settings in (states.Settings(heading="linear", roll_pseudo="sanjurjo"),
+                     states.Settings(heading="linear", roll="linear")):
+        phi = states.estimate_states(log, bare, settings, quiet=2.0).signals["phi"]
         assert _rms_deg(phi - truth.phi) < 0.3
 
 
 def test_settings_reject_an_unknown_pseudo_measurement():
     with pytest.raises(BikeoptInputError, match="roll_pseudo"):
-        pipeline.Settings(roll_pseudo="accelerometer")
+        states.Settings(roll_pseudo="accelerometer")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensors import calibration, magnetometer, pipeline, rawlog, synthetic
+from bikeopt.sensors import calibration, magnetometer, rawlog, states, synthetic
 from bikeopt.sensors.kinematics import rotation_xyz
 from bikeopt.sensors.truth import demo_truth
 
@@ -73,7 +73,7 @@ def heading_ride():
     rng = np.random.default_rng(31)
     mis = calibration.from_static_logs(*synthetic.static_logs(model, rng=rng))
     hard_iron = magnetometer.fit_hard_iron(_calibration_readings(31, model))
-    cal = pipeline.SensorCalibration(mis, hard_iron, imu_position=model.imu_position)
+    cal = states.SensorCalibration(mis, hard_iron, imu_position=model.imu_position)
     truth = demo_truth(42, 40.0, 4.5).shifted(2.0)
     log = rawlog.RawLog("synthetic", "ride", 1000.0, synthetic.ride_log(truth, model, rng=rng))
     return truth, log, cal
@@ -82,8 +82,8 @@ def heading_ride():
 def _heading_errors(heading_ride, **settings):
     """RMS error and mean offset of the converted heading against the truth [deg]."""
     truth, log, cal = heading_ride
-    psi = pipeline.estimate_states(log, cal, pipeline.Settings(**settings),
-                                   quiet=2.0).signals["psi"]
+    psi = states.estimate_states(log, cal, states.Settings(**settings),
+                                 quiet=2.0).signals["psi"]
     err = psi - truth.psi
     return math.degrees(math.sqrt(np.mean(err**2))), math.degrees(abs(err.mean()))
 

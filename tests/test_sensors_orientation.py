@@ -12,7 +12,7 @@ from scipy.integrate import cumulative_trapezoid
 from sensor_rides import raw_rides
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensors import orientation, pipeline
+from bikeopt.sensors import fusion, orientation, pseudoroll, states
 from bikeopt.sensors.kinematics import body_rates, rotation_xyz, specific_force
 
 G = 9.81
@@ -68,16 +68,16 @@ def test_balanced_steady_turn_has_no_lateral_specific_force():
     phi = math.atan(v * psid / G)
     f = specific_force(v, 0, phi, 0, 0, psid, 0, (0, 0, 0))
     assert abs(f[1]) < 1e-12
-    assert orientation.accelerometer_roll(f[None, :])[0] == pytest.approx(0, abs=1e-12)
+    assert pseudoroll.accelerometer_roll(f[None, :])[0] == pytest.approx(0, abs=1e-12)
     w = body_rates(phi, 0, 0, 0, psid)
-    assert orientation.rate_roll(w[1], w[2]) == pytest.approx(phi, abs=1e-12)
-    assert orientation.speed_roll(psid, v) == pytest.approx(phi, abs=1e-12)
+    assert pseudoroll.rate_roll(w[1], w[2]) == pytest.approx(phi, abs=1e-12)
+    assert pseudoroll.speed_roll(psid, v) == pytest.approx(phi, abs=1e-12)
 
 
 def test_accelerometer_roll_at_rest():
     for phi in (-0.3, 0.0, 0.2):
         f = specific_force(0, 0, phi, 0, 0, 0, 0, (0.3, 0, -0.9))
-        assert orientation.accelerometer_roll(f[None, :])[0] == pytest.approx(phi, abs=1e-12)
+        assert pseudoroll.accelerometer_roll(f[None, :])[0] == pytest.approx(phi, abs=1e-12)
 
 
 def test_linear_detrend_removes_a_constant_gyro_bias():
@@ -106,8 +106,8 @@ def test_highpass_attenuates_only_below_cutoff():
 def test_complementary_filter_converges_geometrically():
     # Zero rate, constant pseudo measurement: phi_k = phi_m + (phi_0 - phi_m)(1 - alpha)^k.
     n, alpha, phi_m, phi0 = 3000, 0.0022, 0.1, -0.05
-    pseudo = orientation.PseudoRoll(np.full(n, phi_m), np.full(n, phi_m))
-    est = orientation.complementary_roll(np.zeros((n, 3)), pseudo, 1e-3, alpha, phi0)
+    pseudo = pseudoroll.PseudoRoll(np.full(n, phi_m), np.full(n, phi_m))
+    est = fusion.complementary_roll(np.zeros((n, 3)), pseudo, 1e-3, alpha, phi0)
     k = np.arange(1, n + 1)
     np.testing.assert_allclose(est, phi_m + (phi0 - phi_m) * (1 - alpha) ** k, atol=1e-14)
 
@@ -118,8 +118,8 @@ def test_complementary_filter_bias_offset():
     n, alpha, b, dt = 20000, 0.0022, 0.02, 1e-3
     gyro = np.zeros((n, 3))
     gyro[:, 0] = b
-    est = orientation.complementary_roll(gyro, orientation.PseudoRoll(np.zeros(n), np.zeros(n)),
-                                         dt, alpha)
+    est = fusion.complementary_roll(gyro, pseudoroll.PseudoRoll(np.zeros(n), np.zeros(n)),
+                                    dt, alpha)
     assert est[-1] == pytest.approx((1 - alpha) * b * dt / alpha, rel=1e-9)
 
 
@@ -129,9 +129,9 @@ def test_kalman_filter_matches_a_matrix_implementation():
     n, dt = 400, 1e-3
     gyro = np.zeros((n, 3))
     gyro[:, 0] = rng.normal(0.02, 0.05, n)
-    pseudo = orientation.PseudoRoll(rng.normal(0, 0.2, n), rng.normal(0, 0.5, n), 0.05)
+    pseudo = pseudoroll.PseudoRoll(rng.normal(0, 0.2, n), rng.normal(0, 0.5, n), 0.05)
     q, r, p0 = (9e-4, 3e-4), 0.5, np.array([[1e-3, 2e-5], [2e-5, 1e-4]])
-    out = orientation.kalman_roll(gyro, pseudo, dt, *q, r, phi0=0.03, bias0=0.01, p0=p0)
+    out = fusion.kalman_roll(gyro, pseudo, dt, *q, r, phi0=0.03, bias0=0.01, p0=p0)
     F = np.array([[1, -dt], [0, 1]])
     H = np.array([[1.0, 0.0]])
     Q = np.diag(q) * dt
@@ -153,7 +153,7 @@ def test_kalman_filter_matches_a_matrix_implementation():
 def test_complementary_fuse_matches_the_recursion():
     rng = np.random.default_rng(4)
     rate, absolute = rng.normal(size=(2, 500))
-    est = orientation.complementary_fuse(rate, absolute, 1e-3, 0.01, initial=0.3)
+    est = fusion.complementary_fuse(rate, absolute, 1e-3, 0.01, initial=0.3)
     x, ref = 0.3, []
     for r, a in zip(rate, absolute, strict=True):
         x = 0.99 * (x + r * 1e-3) + 0.01 * a
@@ -163,15 +163,15 @@ def test_complementary_fuse_matches_the_recursion():
 
 def test_filter_argument_validation():
     n = 10
-    pseudo = orientation.PseudoRoll(np.zeros(n), np.zeros(n))
+    pseudo = pseudoroll.PseudoRoll(np.zeros(n), np.zeros(n))
     with pytest.raises(BikeoptInputError, match="alpha"):
-        orientation.complementary_roll(np.zeros((n, 3)), pseudo, 1e-3, alpha=1.5)
+        fusion.complementary_roll(np.zeros((n, 3)), pseudo, 1e-3, alpha=1.5)
     with pytest.raises(BikeoptInputError, match="gyro"):
-        orientation.complementary_roll(np.zeros((n, 2)), pseudo, 1e-3)
+        fusion.complementary_roll(np.zeros((n, 2)), pseudo, 1e-3)
     with pytest.raises(BikeoptInputError, match="p0"):
-        orientation.kalman_roll(np.zeros((n, 3)), pseudo, 1e-3, p0=[[1, 0], [0, -1]])
+        fusion.kalman_roll(np.zeros((n, 3)), pseudo, 1e-3, p0=[[1, 0], [0, -1]])
     with pytest.raises(BikeoptInputError, match="pseudo"):
-        orientation.kalman_roll(np.zeros((n + 1, 3)), pseudo, 1e-3)
+        fusion.kalman_roll(np.zeros((n + 1, 3)), pseudo, 1e-3)
     with pytest.raises(BikeoptInputError, match="detrend"):
         orientation.integrate(np.zeros(n), 1e-3, "quadratic")
 
@@ -196,8 +196,8 @@ def _rms_deg(a, b):
 @pytest.mark.parametrize("roll", ["kalman", "complementary"])
 def test_online_roll_within_0_3_deg_rms_of_truth(synthetic_rides, roll, pseudo):
     # Issue 8's criterion, with either pseudo measurement and its default tuning.
-    settings = pipeline.Settings(roll=roll, heading="linear", roll_pseudo=pseudo)
-    errors = [_rms_deg(pipeline.estimate_states(log, cal, settings, quiet=2.0).signals["phi"],
+    settings = states.Settings(roll=roll, heading="linear", roll_pseudo=pseudo)
+    errors = [_rms_deg(states.estimate_states(log, cal, settings, quiet=2.0).signals["phi"],
                        truth.phi) for truth, log, cal, _ in synthetic_rides]
     assert max(errors) < 0.3, errors
 
@@ -206,9 +206,9 @@ def test_thesis_tuning_is_worse_on_perturbed_rides(synthetic_rides):
     # With the thesis's online constants (alpha = 0.0022; B.11-B.12) the steady-turn pseudo
     # measurement's error during perturbations leaks into the roll (docs/sensors.md).
     truth, log, cal, _ = synthetic_rides[2]
-    thesis = pipeline.Settings(roll="complementary", heading="linear", roll_alpha=0.0022,
-                               roll_pseudo="sanjurjo")
-    err = _rms_deg(pipeline.estimate_states(log, cal, thesis, quiet=2.0).signals["phi"],
+    thesis = states.Settings(roll="complementary", heading="linear", roll_alpha=0.0022,
+                             roll_pseudo="sanjurjo")
+    err = _rms_deg(states.estimate_states(log, cal, thesis, quiet=2.0).signals["phi"],
                    truth.phi)
     assert err > 0.5
 
@@ -218,15 +218,15 @@ def test_kalman_bias_within_10_percent_of_injected(synthetic_rides, pseudo):
     # No quiet window: the filter starts at zero bias with a prior of 0.05 rad/s (the
     # MPU-9250's zero-rate spec is +-5 deg/s) and must find the injected bias itself.
     for _, log, cal, model in synthetic_rides:
-        settings = pipeline.Settings(roll="kalman", heading="linear", roll_pseudo=pseudo)
-        states = pipeline.estimate_states(log, cal, settings, quiet=0.0)
+        settings = states.Settings(roll="kalman", heading="linear", roll_pseudo=pseudo)
+        est = states.estimate_states(log, cal, settings, quiet=0.0)
         injected = (cal.misalignment.matrix @ np.asarray(model.gyro_bias))[0]
-        assert states.roll_bias[-1] == pytest.approx(injected, rel=0.10)
+        assert est.roll_bias[-1] == pytest.approx(injected, rel=0.10)
 
 
 def test_offline_linear_roll_on_synthetic_rides(synthetic_rides):
     # B.1's reference method: roll is zero-mean, so linear detrending is accurate too.
-    settings = pipeline.Settings(roll="linear", heading="linear")
+    settings = states.Settings(roll="linear", heading="linear")
     for truth, log, cal, _ in synthetic_rides:
-        phi = pipeline.estimate_states(log, cal, settings).signals["phi"]
+        phi = states.estimate_states(log, cal, settings).signals["phi"]
         assert _rms_deg(phi, truth.phi) < 0.4

@@ -11,7 +11,7 @@ from scipy.signal import butter, sosfiltfilt
 from bikeopt.cli.main import main
 from bikeopt.data import Dataset, Run, load_dataset
 from bikeopt.errors import BikeoptInputError
-from bikeopt.sensors import pipeline, rawdir, synthdir
+from bikeopt.sensors import pipeline, rawdir, states, synthdir
 from bikeopt.sensors.synthdir import read_signal_table
 
 
@@ -123,7 +123,7 @@ def test_complementary_heading_needs_a_magnetometer(tmp_path):
                                      model=synthdir.synthetic.SensorModel(magnetometer=False))
     with pytest.raises(BikeoptInputError, match="magnetometer"):
         pipeline.convert(tmp_path / "raw", tmp_path / "ds",
-                         pipeline.Settings(heading="complementary"))
+                         states.Settings(heading="complementary"))
 
 
 def test_convert_without_imu_position_says_which_field(manifest_obj, raw_folder, tmp_path):
@@ -138,14 +138,14 @@ def test_convert_without_imu_position_says_which_field(manifest_obj, raw_folder,
     (tmp_path / "old" / "raw.json").write_text(json.dumps(obj))
     with pytest.raises(BikeoptInputError, match="calibration.imu_position"):
         pipeline.convert(tmp_path / "old", tmp_path / "ds")
-    pipeline.convert(tmp_path / "old", tmp_path / "ds2", pipeline.Settings(roll_pseudo="sanjurjo"))
+    pipeline.convert(tmp_path / "old", tmp_path / "ds2", states.Settings(roll_pseudo="sanjurjo"))
     run, truth = load_dataset(tmp_path / "ds2").runs[0], raw_folder[1][0].truth
     assert math.degrees(_rms(run["phi"], truth.phi)) < 0.3
 
 
 def test_settings_validation():
     with pytest.raises(BikeoptInputError, match="roll"):
-        pipeline.Settings(roll="median")
+        states.Settings(roll="median")
 
 
 # --- raw.json rules, one test each ----------------------------------------------------------

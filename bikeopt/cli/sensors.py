@@ -56,7 +56,7 @@ def register(sub) -> None:
 
 
 def _estimator_options(p) -> None:
-    from bikeopt.sensors.pipeline import HEADING_METHODS, ROLL_METHODS, ROLL_PSEUDO, Settings
+    from bikeopt.sensors.states import HEADING_METHODS, ROLL_METHODS, ROLL_PSEUDO, Settings
 
     p.add_argument("--roll", choices=ROLL_METHODS, default=Settings.roll,
                    help=f"roll estimator (default {Settings.roll}: the Kalman filter with its "
@@ -76,7 +76,7 @@ def _estimator_options(p) -> None:
 
 def _settings(args):
     from bikeopt.errors import BikeoptInputError
-    from bikeopt.sensors.pipeline import Settings
+    from bikeopt.sensors.states import Settings
 
     if not args.quiet >= 0:
         raise BikeoptInputError("--quiet", args.quiet, "a number of seconds >= 0")

@@ -148,7 +148,7 @@ def raw_folder_figures(raw_dir, out_dir, run_id: str | None = None, settings=Non
         Where the PNG files go (created).
     run_id : str, optional
         Ride to draw (default: the first).
-    settings : bikeopt.sensors.pipeline.Settings, optional
+    settings : bikeopt.sensors.states.Settings, optional
 
     Returns
     -------
@@ -158,9 +158,19 @@ def raw_folder_figures(raw_dir, out_dir, run_id: str | None = None, settings=Non
         ``fig_c4_oscillation.png`` (with oscillation tests).
     """
     from bikeopt.errors import BikeoptInputError
-    from bikeopt.sensors import magnetometer, orientation, pipeline, rawdir, rawlog, torque
+    from bikeopt.sensors import (
+        fusion,
+        magnetometer,
+        orientation,
+        pipeline,
+        pseudoroll,
+        rawdir,
+        rawlog,
+        torque,
+    )
+    from bikeopt.sensors.states import Settings, estimate_states
 
-    settings = settings or pipeline.Settings()
+    settings = settings or Settings()
     manifest = rawdir.read_raw_manifest(raw_dir)
     calibration = pipeline.calibrate(manifest)
     entries = {r.run_id: r for r in manifest.runs}
@@ -175,15 +185,15 @@ def raw_folder_figures(raw_dir, out_dir, run_id: str | None = None, settings=Non
     written = []
 
     def states(**changes):
-        return pipeline.estimate_states(log, calibration, replace(settings, **changes), quiet)
+        return estimate_states(log, calibration, replace(settings, **changes), quiet)
 
     kalman = states(roll="kalman")
     gyro = calibration.misalignment.to_bicycle(log.vectors(rawlog.GYROSCOPE)) - kalman.gyro_bias
     accel = calibration.misalignment.to_bicycle(log.vectors(rawlog.ACCELEROMETER))
-    phi0 = float(orientation.accelerometer_roll(accel[:max(int(quiet / dt), 100)]).mean())
+    phi0 = float(pseudoroll.accelerometer_roll(accel[:max(int(quiet / dt), 100)]).mean())
     # Panel (a) as in the thesis: its Kalman tuning (B.11-B.12), two pseudo-measurement sources.
-    thesis_kf = {source: orientation.kalman_roll(
-        gyro, orientation.PseudoRoll.build(gyro, log["velocity_ms"], accel, source), dt,
+    thesis_kf = {source: fusion.kalman_roll(
+        gyro, pseudoroll.PseudoRoll.build(gyro, log["velocity_ms"], accel, source), dt,
         phi0=phi0).phi for source in ("sanjurjo", "accelerometer")}
     t = log.time
     fig = roll_figure(
