@@ -47,7 +47,27 @@ def _short(value: Any) -> str:
 
 
 def require_finite(field: str, value: float, where: str | None = None) -> float:
-    """Return ``value`` as float, raising :class:`BikeoptInputError` if it is NaN or infinite."""
+    """Return ``value`` as float, raising :class:`BikeoptInputError` if it is NaN or infinite.
+
+    Parameters
+    ----------
+    field : str
+        Name of the checked input, used in the error message.
+    value : float or object
+        The value to check; anything ``float()`` accepts.
+    where : str, optional
+        Context prefixed to the error message (a file, a parameter set, a command).
+
+    Returns
+    -------
+    float
+        ``value`` as a finite float.
+
+    Raises
+    ------
+    BikeoptInputError
+        If ``value`` is not a real number or is NaN or infinite.
+    """
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -58,7 +78,27 @@ def require_finite(field: str, value: float, where: str | None = None) -> float:
 
 
 def require_positive(field: str, value: float, where: str | None = None) -> float:
-    """Return ``value`` as float, raising unless it is finite and strictly positive."""
+    """Return ``value`` as float, raising unless it is finite and strictly positive.
+
+    Parameters
+    ----------
+    field : str
+        Name of the checked input, used in the error message.
+    value : float or object
+        The value to check; anything ``float()`` accepts.
+    where : str, optional
+        Context prefixed to the error message (a file, a parameter set, a command).
+
+    Returns
+    -------
+    float
+        ``value`` as a finite float > 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        If ``value`` is not a finite real number > 0.
+    """
     number = require_finite(field, value, where)
     if number <= 0.0:
         raise BikeoptInputError(field, value, "a value > 0", where)

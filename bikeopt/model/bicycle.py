@@ -102,6 +102,8 @@ class BicycleModel:
         Whether the model is used with the heading state.
     disturbance_unit : str
         Unit of the disturbance ``w``: ``"N"`` (lateral force) or ``"N m"`` (steer torque).
+    g : float
+        Gravitational acceleration [m/s^2] multiplying ``K0`` (default :data:`GRAVITY`).
     """
 
     name: str
@@ -140,7 +142,18 @@ class BicycleModel:
         return tuple(np.array(getattr(self, k)) for k in ("M", "C1", "K0", "K2"))
 
     def with_changes(self, **changes) -> BicycleModel:
-        """A copy with some fields replaced (matrices may be given as arrays)."""
+        """A copy with some fields replaced (matrices may be given as arrays).
+
+        Parameters
+        ----------
+        **changes
+            Field names of :class:`BicycleModel` and their new values; the copy is validated
+            like a new model.
+
+        Returns
+        -------
+        BicycleModel
+        """
         return replace(self, **changes)
 
     @property
@@ -194,14 +207,44 @@ class BicycleModel:
         return A, B, H
 
     def eigenvalues(self, speed: float) -> np.ndarray:
-        """Eigenvalues [1/s] of the 4-state roll/steer dynamics at ``speed`` (eq. 3.2)."""
+        """Eigenvalues [1/s] of the 4-state roll/steer dynamics at ``speed`` (eq. 3.2).
+
+        Parameters
+        ----------
+        speed : float
+            Forward speed ``v`` [m/s].
+
+        Returns
+        -------
+        ndarray of complex, shape (4,)
+            Eigenvalues of ``A`` of :meth:`state_space` without heading, in NumPy's order.
+        """
         A, _, _ = self.state_space(speed, heading=False)
         return np.linalg.eigvals(A)
 
 
 def from_parameters(params: BenchmarkParameters, *, l_g: float = 0.0, c_s: float = 0.0,
                     name: str | None = None, has_heading: bool = True) -> BicycleModel:
-    """Build a :class:`BicycleModel` from the 25 benchmark parameters."""
+    """Build a :class:`BicycleModel` from the 25 benchmark parameters.
+
+    Parameters
+    ----------
+    params : BenchmarkParameters
+        The benchmark parameters; their canonical matrices come from
+        :func:`canonical_matrices`, the heading geometry from ``w``, ``c`` and ``lam``.
+    l_g : float
+        Height of the lateral force above the ground [m] (roll torque per newton, eq. 3.9).
+    c_s : float
+        Steer torque per unit disturbance [m] (eq. 3.9).
+    name : str, optional
+        Label of the model; default ``params.name``.
+    has_heading : bool
+        Whether the model is used with the heading state.
+
+    Returns
+    -------
+    BicycleModel
+    """
     M, C1, K0, K2 = canonical_matrices(params)
     return BicycleModel(name=name or params.name, M=M, C1=C1, K0=K0, K2=K2,
                         wheelbase=params.w, trail=params.c, steer_axis_tilt=params.lam,
@@ -235,6 +278,10 @@ def steer_by_wire(haptics: str = "on") -> BicycleModel:
         handlebar of eq. 3.4 (steer row reduced to the handlebar inertia 0.096 kg m^2),
         ``c_s = 0``. Both have ``l_g = 0.84`` m and heading geometry ``w = 1.03`` m,
         ``c = 0.0665`` m, ``lambda = pi/10``.
+
+    Returns
+    -------
+    BicycleModel
     """
     if haptics == "on":
         return BicycleModel(name="steer-by-wire (haptics on)", M=_SBW_M, C1=_SBW_C1, K0=_SBW_K0,
@@ -267,7 +314,25 @@ PRESETS = {
 
 
 def preset(name: str, haptics: str = "on") -> BicycleModel:
-    """Look up a preset by name (see :data:`PRESETS`)."""
+    """Look up a preset by name (see :data:`PRESETS`).
+
+    Parameters
+    ----------
+    name : {"benchmark", "steer-by-wire", "steering-perturbation"}
+        Key of :data:`PRESETS`.
+    haptics : {"on", "off"}
+        Handlebar haptics of the steer-by-wire bicycle (:func:`steer_by_wire`); the other
+        presets ignore it.
+
+    Returns
+    -------
+    BicycleModel
+
+    Raises
+    ------
+    BikeoptInputError
+        For an unknown name or a ``haptics`` other than ``"on"`` / ``"off"``.
+    """
     if name not in PRESETS:
         raise BikeoptInputError("bicycle", name, f"one of {sorted(PRESETS)}")
     if haptics not in ("on", "off"):

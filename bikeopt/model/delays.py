@@ -50,6 +50,24 @@ class DelaySet:
 
     @classmethod
     def from_dict(cls, delays: dict, channels=LATERAL_CHANNELS) -> DelaySet:
+        """Delays given by channel name, in the order of ``channels``.
+
+        Parameters
+        ----------
+        delays : dict of str -> float
+            Delay of each channel [s]; exactly the channels of ``channels``.
+        channels : sequence of str
+            Channel order (default :data:`LATERAL_CHANNELS`).
+
+        Returns
+        -------
+        DelaySet
+
+        Raises
+        ------
+        BikeoptInputError
+            If a channel is missing or ``delays`` names a channel not in ``channels``.
+        """
         missing = [c for c in channels if c not in delays]
         if missing:
             raise BikeoptInputError("delays", delays, f"a delay for every channel {channels}")
@@ -60,17 +78,57 @@ class DelaySet:
 
     @classmethod
     def zero(cls, channels=LATERAL_CHANNELS) -> DelaySet:
+        """No delay on any channel.
+
+        Parameters
+        ----------
+        channels : sequence of str
+            Channel names (default :data:`LATERAL_CHANNELS`).
+
+        Returns
+        -------
+        DelaySet
+        """
         return cls(tuple(channels), tuple(0.0 for _ in channels))
 
     @classmethod
     def thesis(cls, channels=LATERAL_CHANNELS) -> DelaySet:
+        """The thesis's delays (:data:`THESIS_DELAYS`, thesis 3.3.2) for ``channels``.
+
+        Parameters
+        ----------
+        channels : sequence of str
+            Channel names, each a key of :data:`THESIS_DELAYS` (default
+            :data:`LATERAL_CHANNELS`).
+
+        Returns
+        -------
+        DelaySet
+        """
         return cls.from_dict({c: THESIS_DELAYS[c] for c in channels}, channels)
 
     def as_dict(self) -> dict:
+        """Channel name -> delay [s], in channel order."""
         return dict(zip(self.channels, self.seconds, strict=True))
 
     def steps(self, dt: float) -> tuple[int, ...]:
-        """Delays in whole steps of ``dt`` [s]; a delay that is not a whole number is an error."""
+        """Delays in whole steps of ``dt`` [s]; a delay that is not a whole number is an error.
+
+        Parameters
+        ----------
+        dt : float
+            Sample interval [s].
+
+        Returns
+        -------
+        tuple of int
+            ``round(delay / dt)`` per channel, in channel order.
+
+        Raises
+        ------
+        BikeoptInputError
+            If a delay is not a whole number of steps (to 1e-9 relative).
+        """
         out = []
         for name, d in zip(self.channels, self.seconds, strict=True):
             n = round(d / dt)

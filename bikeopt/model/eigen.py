@@ -21,7 +21,20 @@ _SIGN_TOL = 1e-9  # real parts this close to zero are treated as zero, not as a 
 
 
 def speed_grid(start: float, stop: float, step: float) -> np.ndarray:
-    """Speeds ``start, start+step, ..., stop`` [m/s] (``stop`` included when on the grid)."""
+    """Speeds ``start, start+step, ..., stop`` [m/s] (``stop`` included when on the grid).
+
+    Parameters
+    ----------
+    start, stop : float
+        First and last speed [m/s], ``start < stop``.
+    step : float
+        Spacing [m/s], > 0; at most 1e6 speeds.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The speeds [m/s].
+    """
     for label, value in (("start", start), ("stop", stop), ("step", step)):
         if not np.isfinite(value):
             raise BikeoptInputError(f"speeds {label}", value, "a finite number")
@@ -116,8 +129,13 @@ def analyse(bicycle: BicycleModel, speeds: np.ndarray) -> EigenAnalysis:
     Parameters
     ----------
     bicycle : BicycleModel
+        The bicycle (its 4-state roll/steer dynamics).
     speeds : ndarray, shape (n,)
         Increasing speeds [m/s], at least two.
+
+    Returns
+    -------
+    EigenAnalysis
     """
     speeds = np.asarray(speeds, dtype=float)
     if speeds.ndim != 1 or speeds.size < 2 or np.any(np.diff(speeds) <= 0):

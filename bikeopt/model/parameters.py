@@ -30,6 +30,34 @@ class BenchmarkParameters:
     Coordinates follow Meijaard 2007: origin at the rear contact point, x forward, z down, so a
     centre of mass above the ground has a negative z. Inertia tensors are about each body's centre
     of mass in the x-y-z frame; ``I?xz`` is the tensor element (minus the product of inertia).
+    Every field also carries its unit and description in ``dataclasses.fields(...)[i].metadata``
+    (:meth:`units`).
+
+    Attributes
+    ----------
+    w, c : float
+        Wheelbase and trail [m].
+    lam : float
+        Steer axis tilt, ``pi/2`` minus the head angle [rad].
+    rR, mR : float
+        Rear wheel radius [m] and mass [kg].
+    IRxx, IRyy : float
+        Rear wheel moments of inertia about a diameter and about its axle [kg m^2].
+    xB, zB, mB : float
+        Rear body (rear frame and rider) centre of mass x, z [m] (z negative above the ground)
+        and mass [kg].
+    IBxx, IByy, IBzz, IBxz : float
+        Rear body inertia tensor elements about its centre of mass [kg m^2].
+    xH, zH, mH : float
+        Front frame (fork and handlebar) centre of mass x, z [m] and mass [kg].
+    IHxx, IHyy, IHzz, IHxz : float
+        Front frame inertia tensor elements about its centre of mass [kg m^2].
+    rF, mF : float
+        Front wheel radius [m] and mass [kg].
+    IFxx, IFyy : float
+        Front wheel moments of inertia about a diameter and about its axle [kg m^2].
+    name : str
+        Label used in error messages; not compared by ``==``.
     """
 
     w: float = _p("m", "wheelbase")
@@ -212,6 +240,16 @@ def validate(p: BenchmarkParameters) -> None:
     Rules: every value finite; masses, wheel radii, wheelbase and wheel inertias positive;
     steer-axis tilt in (-pi/2, pi/2); body inertia tensors positive definite and obeying the
     triangle inequality (wheels are axisymmetric: ``I?yy <= 2 I?xx``).
+
+    Parameters
+    ----------
+    p : BenchmarkParameters
+        The parameter set to check (its ``name`` is the context of the error message).
+
+    Raises
+    ------
+    BikeoptInputError
+        Naming the first parameter that breaks a rule, its value and the rule.
     """
     where = f"bicycle parameters {p.name!r}"
     for f in fields(p):

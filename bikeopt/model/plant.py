@@ -26,6 +26,7 @@ class DiscretePlant:
     Attributes
     ----------
     A : ndarray, shape (n, n)
+        State transition over one step ``dt``.
     B : ndarray, shape (n, m)
         Control inputs (``a``; for the steering plant ``[a, T_int]``).
     H : ndarray, shape (n,)
@@ -33,7 +34,9 @@ class DiscretePlant:
     dt : float
         Time step [s].
     state_names : tuple of str
+        Names of the n states, in order (module docstring).
     input_names : tuple of str
+        Names of the m control inputs, in the column order of ``B``.
     """
 
     A: np.ndarray
@@ -50,6 +53,29 @@ def continuous_plant(bicycle: BicycleModel, speed: float,
 
     With heading (lateral) the neuromuscular output drives the steer torque; without heading
     (steering perturbation) an extra input ``T_int`` adds a steer torque directly.
+
+    Parameters
+    ----------
+    bicycle : BicycleModel
+        The bicycle; its ``has_heading`` selects the lateral (7 states) or the steering
+        (6 states) plant.
+    speed : float
+        Forward speed [m/s].
+    neuromuscular : NeuromuscularParameters, optional
+        The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        State matrix.
+    B : ndarray, shape (n, m)
+        Control inputs ``a`` (and ``T_int`` for the steering plant).
+    H : ndarray, shape (n,)
+        Disturbance input ``w``.
+    state_names : tuple of str
+        The n state names.
+    input_names : tuple of str
+        The m input names, ``("a",)`` or ``("a", "T_int")``.
     """
     nm = neuromuscular or schwab2013()
     Ab, Bb, Hb = bicycle.state_space(speed)
@@ -73,7 +99,24 @@ def continuous_plant(bicycle: BicycleModel, speed: float,
 
 
 def zoh(A: np.ndarray, B: np.ndarray, dt: float):
-    """Exact zero-order-hold discretization of ``x' = A x + B u`` by one matrix exponential."""
+    """Exact zero-order-hold discretization of ``x' = A x + B u`` by one matrix exponential.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Continuous state matrix [1/s].
+    B : ndarray, shape (n, m)
+        Continuous input matrix.
+    dt : float
+        Time step [s], > 0.
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+        ``expm(A dt)``.
+    Bd : ndarray, shape (n, m)
+        ``integral_0^dt expm(A s) ds B``: the input held constant over the step.
+    """
     require_positive("dt", dt)
     n, m = B.shape
     big = np.zeros((n + m, n + m))
@@ -86,7 +129,23 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float):
 def discrete_plant(bicycle: BicycleModel, speed: float,
                    neuromuscular: NeuromuscularParameters | None = None,
                    dt: float = 0.005) -> DiscretePlant:
-    """Combined plant discretized with its inputs ``[a(, T_int), w]`` by exact ZOH at ``dt``."""
+    """Combined plant discretized with its inputs ``[a(, T_int), w]`` by exact ZOH at ``dt``.
+
+    Parameters
+    ----------
+    bicycle : BicycleModel
+        The bicycle (:func:`continuous_plant`).
+    speed : float
+        Forward speed [m/s].
+    neuromuscular : NeuromuscularParameters, optional
+        The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
+    dt : float
+        Time step [s] (the thesis's 200 Hz by default).
+
+    Returns
+    -------
+    DiscretePlant
+    """
     A, B, H, states, inputs = continuous_plant(bicycle, speed, neuromuscular)
     Ad, BHd = zoh(A, np.column_stack([B, H]), dt)
     return DiscretePlant(A=Ad, B=BHd[:, :-1], H=BHd[:, -1], dt=dt, state_names=states,

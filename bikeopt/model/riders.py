@@ -93,10 +93,12 @@ class RiderModel:
 
     @property
     def intrinsic(self) -> bool:
+        """Whether the model has the undelayed intrinsic gains (``cocontraction``)."""
         return self.kind == "cocontraction"
 
     @property
     def fixed_gains(self) -> dict:
+        """Gains held at a value: name -> value, in canonical order."""
         return dict(self.fixed)
 
     @property
@@ -106,9 +108,33 @@ class RiderModel:
         return tuple(g for g in self.gain_names if g not in fixed)
 
     def bounds_of(self, name: str) -> tuple[float, float]:
+        """Lower and upper bound of one gain (may be infinite).
+
+        Parameters
+        ----------
+        name : str
+            A gain of :attr:`gain_names`.
+
+        Returns
+        -------
+        tuple of (float, float)
+            ``(lower, upper)`` in the gain's unit (:data:`GAIN_UNITS`).
+        """
         return next((lo, hi) for n, lo, hi in self.bounds if n == name)
 
     def start_box_of(self, name: str) -> tuple[float, float]:
+        """The finite box multistart points of one gain are drawn from.
+
+        Parameters
+        ----------
+        name : str
+            A gain of :attr:`gain_names`.
+
+        Returns
+        -------
+        tuple of (float, float)
+            ``(low, high)`` in the gain's unit (:data:`GAIN_UNITS`).
+        """
         return next((lo, hi) for n, lo, hi in self.start_box if n == name)
 
     def units(self) -> dict:
@@ -116,11 +142,32 @@ class RiderModel:
         return {g: GAIN_UNITS[g] for g in self.gain_names}
 
     def without(self, *names: str) -> RiderModel:
-        """This model with the pathways of ``names`` removed (gains fixed at 0)."""
+        """This model with the pathways of ``names`` removed (gains fixed at 0).
+
+        Parameters
+        ----------
+        *names : str
+            Gains to remove, e.g. ``"K_Tdelta"``; each one of :attr:`gain_names`.
+
+        Returns
+        -------
+        RiderModel
+        """
         return self.fix(**{n: 0.0 for n in names})
 
     def fix(self, **values: float) -> RiderModel:
-        """This model with some gains held at given values."""
+        """This model with some gains held at given values.
+
+        Parameters
+        ----------
+        **values : float
+            Gain name -> value in the gain's unit (:data:`GAIN_UNITS`); each name one of
+            :attr:`gain_names`, each value finite. Added to the gains already fixed.
+
+        Returns
+        -------
+        RiderModel
+        """
         for name, value in values.items():
             self._check_name(name)
             require_finite(name, value, f"{self.kind} model")
@@ -129,10 +176,32 @@ class RiderModel:
         return replace(self, fixed=tuple((g, fixed[g]) for g in self.gain_names if g in fixed))
 
     def with_internal_model(self, bicycle: BicycleModel | None) -> RiderModel:
-        """This model with a given internal model (None: perfect)."""
+        """This model with a given internal model (None: perfect).
+
+        Parameters
+        ----------
+        bicycle : BicycleModel or None
+            Bicycle of the rider's internal model for the predictor; None means the plant
+            itself.
+
+        Returns
+        -------
+        RiderModel
+        """
         return replace(self, internal_model=bicycle)
 
     def with_delays(self, delays: DelaySet) -> RiderModel:
+        """This model with other delays of its sensed channels.
+
+        Parameters
+        ----------
+        delays : DelaySet
+            Delays of exactly :attr:`channels`, in the same order.
+
+        Returns
+        -------
+        RiderModel
+        """
         if tuple(delays.channels) != tuple(self.channels):
             raise BikeoptInputError("delays", delays.as_dict(), f"channels {self.channels}")
         return replace(self, delays=delays)
@@ -174,7 +243,17 @@ class RiderModel:
                          zip(self.gain_names, out, strict=True)])
 
     def gain_dict(self, vector) -> dict:
-        """Gains keyed by name from a full vector in canonical order."""
+        """Gains keyed by name from a full vector in canonical order.
+
+        Parameters
+        ----------
+        vector : sequence of float
+            One value per gain of :attr:`gain_names`, in that order.
+
+        Returns
+        -------
+        dict of str -> float
+        """
         return dict(zip(self.gain_names, (float(v) for v in vector), strict=True))
 
 
@@ -186,7 +265,18 @@ def _limits(names, steering=False):
 
 
 def gain_name(channel: str) -> str:
-    """Name of the reflexive gain on a sensed channel (``T_delta`` -> ``K_Tdelta``)."""
+    """Name of the reflexive gain on a sensed channel (``T_delta`` -> ``K_Tdelta``).
+
+    Parameters
+    ----------
+    channel : str
+        A sensed channel (:data:`~bikeopt.model.delays.LATERAL_CHANNELS`).
+
+    Returns
+    -------
+    str
+        ``"K_"`` followed by the channel name without underscores.
+    """
     return "K_" + channel.replace("_", "")
 
 
@@ -203,24 +293,69 @@ def zero_delay() -> RiderModel:
 
 
 def variable_delay(delays: DelaySet | None = None) -> RiderModel:
-    """Six gains on signals delayed per channel (thesis 3.3.2, Table 3.3)."""
+    """Six gains on signals delayed per channel (thesis 3.3.2, Table 3.3).
+
+    Parameters
+    ----------
+    delays : DelaySet, optional
+        Delays of the lateral channels (default the thesis's, :meth:`DelaySet.thesis`).
+
+    Returns
+    -------
+    RiderModel
+    """
     return _lateral("variable-delay", delays or DelaySet.thesis())
 
 
 def vdrop(delays: DelaySet | None = None, internal_model: BicycleModel | None = None
           ) -> RiderModel:
-    """Variable delay reafferent optimal predictor model (thesis 3.3.3, Table 3.4)."""
+    """Variable delay reafferent optimal predictor model (thesis 3.3.3, Table 3.4).
+
+    Parameters
+    ----------
+    delays : DelaySet, optional
+        Delays of the lateral channels (default the thesis's, :meth:`DelaySet.thesis`).
+    internal_model : BicycleModel, optional
+        Bicycle of the predictor's internal model; None means a perfect internal model.
+
+    Returns
+    -------
+    RiderModel
+    """
     return replace(_lateral("vdrop", delays or DelaySet.thesis()), internal_model=internal_model)
 
 
 def dop(delays: DelaySet | None = None, internal_model: BicycleModel | None = None
         ) -> RiderModel:
-    """The adapted discrete optimal predictor without Smith correction (thesis Fig. 3.17)."""
+    """The adapted discrete optimal predictor without Smith correction (thesis Fig. 3.17).
+
+    Parameters
+    ----------
+    delays : DelaySet, optional
+        Delays of the lateral channels (default the thesis's, :meth:`DelaySet.thesis`).
+    internal_model : BicycleModel, optional
+        Bicycle of the predictor's internal model; None means a perfect internal model.
+
+    Returns
+    -------
+    RiderModel
+    """
     return replace(_lateral("dop", delays or DelaySet.thesis()), internal_model=internal_model)
 
 
 def cocontraction(delays: DelaySet | None = None) -> RiderModel:
-    """Chapter 4: five delayed reflexive gains plus undelayed intrinsic stiffness and damping."""
+    """Chapter 4: five delayed reflexive gains plus undelayed intrinsic stiffness and damping.
+
+    Parameters
+    ----------
+    delays : DelaySet, optional
+        Delays of the steering channels
+        (:data:`~bikeopt.model.delays.STEERING_CHANNELS`; default the thesis's).
+
+    Returns
+    -------
+    RiderModel
+    """
     names = ("K_phidot", "K_deltadot", "K_phi", "K_delta", "K_Tdelta", "K_int_deltadot",
              "K_int_delta")
     bounds, box = _limits(names, steering=True)
@@ -234,7 +369,23 @@ FACTORIES = {"zero-delay": zero_delay, "variable-delay": variable_delay, "vdrop"
 
 
 def model(kind: str) -> RiderModel:
-    """A rider model by name (see :data:`KINDS`)."""
+    """A rider model by name (see :data:`KINDS`).
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+
+    Returns
+    -------
+    RiderModel
+        The model with its default (thesis) delays and a perfect internal model.
+
+    Raises
+    ------
+    BikeoptInputError
+        For an unknown ``kind``.
+    """
     if kind not in FACTORIES:
         raise BikeoptInputError("model", kind, f"one of {KINDS}")
     return FACTORIES[kind]()
