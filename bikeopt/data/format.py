@@ -47,7 +47,18 @@ W_UNITS = {"lateral": "N", "steering": "N m"}
 
 
 def units_for(kind: str) -> dict[str, str]:
-    """Unit of every column for a dataset of ``kind``, in :data:`COLUMNS` order."""
+    """Unit of every column for a dataset of ``kind``, in :data:`COLUMNS` order.
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+        Dataset kind; sets the unit of ``w`` (:data:`W_UNITS`).
+
+    Returns
+    -------
+    dict of str -> str
+        Column name -> unit.
+    """
     units = dict(UNITS, w=W_UNITS[kind])
     return {name: units[name] for name in COLUMNS}
 
@@ -143,11 +154,36 @@ class Run:
         return self.signals[name]
 
     def stack(self, names: Iterable[str]) -> np.ndarray:
-        """Columns ``names`` side by side, shape (N, len(names))."""
+        """Columns ``names`` side by side, shape (N, len(names)).
+
+        Parameters
+        ----------
+        names : iterable of str
+            Column names of :data:`COLUMNS`, in the order wanted.
+
+        Returns
+        -------
+        ndarray, shape (N, len(names))
+        """
         return np.column_stack([self[n] for n in names])
 
     def with_signals(self, time, signals, sample_rate: float) -> Run:
-        """A copy with new samples (same metadata), e.g. after resampling."""
+        """A copy with new samples (same metadata), e.g. after resampling.
+
+        Parameters
+        ----------
+        time : array_like, shape (M,)
+            New sample times [s].
+        signals : Mapping[str, array_like]
+            Every name of :data:`SIGNALS` -> shape (M,) array, in the units of :func:`units_for`.
+        sample_rate : float
+            The new sample rate [Hz].
+
+        Returns
+        -------
+        Run
+            Validated like a new run.
+        """
         return replace(self, time=time, signals=signals, sample_rate=sample_rate)
 
     def metadata(self) -> dict[str, Any]:
@@ -216,7 +252,22 @@ class Dataset:
         return iter(self.runs)
 
     def run(self, run_id: str) -> Run:
-        """The run named ``run_id``."""
+        """The run named ``run_id``.
+
+        Parameters
+        ----------
+        run_id : str
+            Id of a run of this dataset.
+
+        Returns
+        -------
+        Run
+
+        Raises
+        ------
+        BikeoptInputError
+            If no run has that id.
+        """
         for r in self.runs:
             if r.run_id == run_id:
                 return r
@@ -243,6 +294,24 @@ class Dataset:
         """The runs matching every given filter (each a value or a collection of values).
 
         Speeds match to 1e-9 m/s. Selecting nothing is allowed (an empty dataset).
+
+        Parameters
+        ----------
+        rider : str or collection of str, optional
+            Rider identifiers.
+        speed : float or collection of float, optional
+            Nominal speeds [m/s].
+        condition : str or collection of str, optional
+            Conditions, each one of :data:`CONDITIONS`.
+        subset : str or collection of str, optional
+            Subsets, each one of :data:`SUBSETS`.
+        run_id : str or collection of str, optional
+            Run ids.
+
+        Returns
+        -------
+        Dataset
+            The same dataset with only the matching runs, in their order.
         """
         riders, conds, subsets, ids = map(_as_set, (rider, condition, subset, run_id))
         speeds = _as_set(speed)
@@ -261,8 +330,18 @@ class Dataset:
         return replace(self, runs=tuple(r for r in self.runs if keep(r)))
 
     def resampled(self, sample_rate: float) -> Dataset:
-        """Every run resampled to ``sample_rate`` [Hz] (anti-alias filtered; see
-        :func:`bikeopt.data.resample.resample_run`)."""
+        """Every run resampled to ``sample_rate`` [Hz], anti-alias filtered.
+
+        Parameters
+        ----------
+        sample_rate : float
+            Target rate [Hz]; the ratio to the current rate must be a modest rational
+            (:func:`bikeopt.data.resample.resample_run`).
+
+        Returns
+        -------
+        Dataset
+        """
         from bikeopt.data.resample import resample_run
 
         runs = tuple(resample_run(r, sample_rate) for r in self.runs)

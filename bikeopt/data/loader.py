@@ -47,7 +47,15 @@ SPEED_TOLERANCE = 0.1
 class CheckReport:
     """What :func:`check_dataset` found: the manifest, the runs that passed and the problems.
 
-    ``problems`` holds ``(file or run id, message)`` pairs; empty when the dataset is valid.
+    Attributes
+    ----------
+    manifest : Manifest
+        The parsed manifest.
+    dataset : Dataset or None
+        The runs that passed validation (the failed ones listed in its ``skipped``).
+    problems : tuple of (str, str)
+        ``(file, message)`` pairs, the file being a run file or the truth file; empty when the
+        dataset is valid.
     """
 
     manifest: Manifest
@@ -56,6 +64,7 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
+        """Whether no problem was found."""
         return not self.problems
 
 
@@ -100,8 +109,26 @@ def load_dataset(path, *, skip_invalid: bool = False, verify_checksums: bool = T
 
 
 def check_dataset(path, *, verify_checksums: bool = True) -> CheckReport:
-    """Validate every run of the dataset at ``path`` and collect all problems (for
-    ``bikeopt data check``). Manifest errors raise, since no run can be read without it."""
+    """Validate every run of the dataset at ``path`` and collect all problems.
+
+    Used by ``bikeopt data check``. Manifest errors raise, since no run can be read without it.
+
+    Parameters
+    ----------
+    path : str or Path
+        Dataset folder (holding ``manifest.json``).
+    verify_checksums : bool
+        Check each file's SHA-256 against the manifest where it gives one.
+
+    Returns
+    -------
+    CheckReport
+
+    Raises
+    ------
+    BikeoptInputError
+        For a missing or invalid manifest.
+    """
     folder = Path(path)
     manifest = read_manifest(folder)
     problems = []
@@ -136,7 +163,26 @@ def _read_truth(folder: Path, manifest: Manifest):
 
 
 def read_run_bytes(folder: Path, entry: RunEntry, verify_checksum: bool = True) -> bytes:
-    """The bytes of a run's file, after checking it exists and matches its checksum."""
+    """The bytes of a run's file, after checking it exists and matches its checksum.
+
+    Parameters
+    ----------
+    folder : Path
+        Dataset folder.
+    entry : RunEntry
+        The run's manifest entry (its ``file`` and ``sha256``).
+    verify_checksum : bool
+        Compare the SHA-256 of the bytes with ``entry.sha256`` where the manifest gives one.
+
+    Returns
+    -------
+    bytes
+
+    Raises
+    ------
+    BikeoptInputError
+        If the file is missing or its checksum differs.
+    """
     path = folder / entry.file
     if not path.is_file():
         raise BikeoptInputError("file", entry.file,
@@ -154,7 +200,28 @@ def read_run_bytes(folder: Path, entry: RunEntry, verify_checksum: bool = True) 
 
 def load_run(folder: Path, entry: RunEntry, sample_rate: float,
              verify_checksum: bool = True) -> Run:
-    """Read one run file and validate it (see the module docstring)."""
+    """Read one run file and validate it (see the module docstring).
+
+    Parameters
+    ----------
+    folder : str or Path
+        Dataset folder.
+    entry : RunEntry
+        The run's manifest entry.
+    sample_rate : float
+        The manifest's sample rate [Hz], which the time column must match.
+    verify_checksum : bool
+        Compare the file's SHA-256 with ``entry.sha256`` where the manifest gives one.
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    BikeoptInputError
+        The first rule the file breaks, naming the file, the column or row.
+    """
     folder = Path(folder)
     data = read_run_bytes(folder, entry, verify_checksum)
     where = str(folder / entry.file)
@@ -168,6 +235,18 @@ def load_run(folder: Path, entry: RunEntry, sample_rate: float,
 
 def validate_columns(columns: dict, entry: RunEntry, sample_rate: float, where: str) -> None:
     """Check the decoded columns of a run against the manifest entry (module docstring rules).
+
+    Parameters
+    ----------
+    columns : dict of str -> ndarray
+        Every name of :data:`~bikeopt.data.format.COLUMNS` -> shape (N,) array, as decoded by
+        :func:`~bikeopt.data.runfiles.decode_run`.
+    entry : RunEntry
+        The run's manifest entry (``n_samples`` and nominal ``speed``).
+    sample_rate : float
+        The manifest's sample rate [Hz].
+    where : str
+        The file, for the error message.
 
     Raises
     ------

@@ -50,8 +50,27 @@ _REQUIRED_RUN_KEYS = ("run_id", "file", "rider", "speed", "condition", "perturba
 class RunEntry:
     """One run as the manifest describes it (before its file is read).
 
-    ``file`` is relative to the dataset folder (POSIX separators); ``n_samples`` is the number of
-    rows the file must hold; ``sha256`` the hex digest of its bytes, or None.
+    Attributes
+    ----------
+    run_id : str
+        Unique name within the dataset: letters, digits and ``_ . + -``.
+    file : str
+        Run file relative to the dataset folder (POSIX separators), ending in ``.csv`` or
+        ``.npy``.
+    rider : str
+        Rider identifier.
+    speed : float
+        Nominal forward speed [m/s].
+    condition : {"haptics-on", "haptics-off"}
+        Steer-by-wire haptic feedback during the trial.
+    perturbation : {"lateral", "steering"}
+        Perturbation kind (the dataset's kind).
+    subset : {"train", "validation"}
+        Which half of the riders the run belongs to.
+    n_samples : int
+        Number of rows the file must hold (>= 2).
+    sha256 : str or None
+        Hex digest of the file's bytes, or None when the manifest gives none.
     """
 
     run_id: str
@@ -65,6 +84,7 @@ class RunEntry:
     sha256: str | None = None
 
     def to_json(self) -> dict[str, Any]:
+        """The entry as a JSON object of the manifest's ``runs`` list (``sha256`` if known)."""
         out = {k: getattr(self, k) for k in _REQUIRED_RUN_KEYS}
         if self.sha256 is not None:
             out["sha256"] = self.sha256
@@ -80,13 +100,15 @@ class Manifest:
     kind : str
         ``"lateral"`` or ``"steering"``.
     sample_rate : float
-        [Hz].
+        Sample rate of every run [Hz].
     channels : tuple of (str, str)
         ``(name, unit)`` in the order run files are written.
     runs : tuple of RunEntry
+        One entry per run, in manifest order.
     truth : str or None
         File name of the ground truth, relative to the folder.
     description : str
+        Free text describing the dataset (may be empty).
     generator : dict or None
         For synthetic datasets: generator name, version, settings and their hash.
     """
@@ -100,6 +122,7 @@ class Manifest:
     generator: dict | None = None
 
     def to_json(self) -> dict[str, Any]:
+        """The manifest as the JSON object of ``manifest.json`` (optional keys only if set)."""
         out = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "kind": self.kind,
                "sample_rate": self.sample_rate,
                "channels": [{"name": n, "unit": u} for n, u in self.channels],
@@ -113,13 +136,34 @@ class Manifest:
         return out
 
     def dumps(self) -> str:
-        """Canonical JSON text (sorted keys, fixed indentation): the same manifest gives the
-        same bytes."""
+        """Canonical JSON text: the same manifest always gives the same bytes.
+
+        Returns
+        -------
+        str
+            :meth:`to_json` with sorted keys and an indentation of 1, ending in a newline;
+            NaN and infinity refused.
+        """
         return json.dumps(self.to_json(), indent=1, sort_keys=True, allow_nan=False) + "\n"
 
 
 def read_manifest(folder: Path) -> Manifest:
-    """Read and validate ``folder/manifest.json`` (run files are not opened here)."""
+    """Read and validate ``folder/manifest.json`` (run files are not opened here).
+
+    Parameters
+    ----------
+    folder : str or Path
+        Dataset folder.
+
+    Returns
+    -------
+    Manifest
+
+    Raises
+    ------
+    BikeoptInputError
+        If the folder or its manifest is missing, is not JSON, or breaks the schema.
+    """
     path = Path(folder) / MANIFEST
     if not Path(folder).is_dir():
         raise BikeoptInputError("dataset folder", str(folder), "an existing folder")
@@ -169,6 +213,17 @@ def _relative_file(value, field: str, where: str) -> str:
 
 def parse_manifest(obj: Any, where: str = MANIFEST) -> Manifest:
     """Validate a manifest object (as decoded from JSON) and return a :class:`Manifest`.
+
+    Parameters
+    ----------
+    obj : object
+        The decoded JSON value of ``manifest.json``.
+    where : str
+        The manifest's path, for error messages.
+
+    Returns
+    -------
+    Manifest
 
     Raises
     ------

@@ -61,6 +61,7 @@ class PulseSettings:
                                     f"shortest interval {self.interval[0]} s", "pulse settings")
 
     def to_json(self) -> dict:
+        """The settings as a JSON object (ranges as two-element lists)."""
         return {"shape": self.shape, "amplitude": list(self.amplitude),
                 "duration": list(self.duration), "interval": list(self.interval),
                 "first": self.first, "bilateral": self.bilateral, "quiet_end": self.quiet_end}
@@ -77,7 +78,17 @@ STEERING_PULSES = PulseSettings(shape="rectangular", amplitude=(5.0, 5.0), durat
 
 @dataclass(frozen=True)
 class Pulse:
-    """One perturbation: onset [s], duration [s] and signed peak [N or N m]."""
+    """One perturbation pulse.
+
+    Attributes
+    ----------
+    onset : float
+        Start time [s] from the start of the run.
+    duration : float
+        Length of the pulse [s].
+    peak : float
+        Signed peak magnitude [N for a lateral pull, N m for a steer torque].
+    """
 
     onset: float
     duration: float
@@ -93,8 +104,14 @@ def draw_pulses(rng: np.random.Generator, settings: PulseSettings, run_duration:
     rng : numpy.random.Generator
         Seeded generator (the only source of randomness).
     settings : PulseSettings
+        Shape, ranges and spacing of the pulses.
     run_duration : float
         Length of the run [s].
+
+    Returns
+    -------
+    tuple of Pulse
+        In order of onset; none starts within ``settings.quiet_end`` of the end.
     """
     pulses = []
     onset = settings.first + rng.uniform(0.0, settings.interval[0])
@@ -111,6 +128,22 @@ def pulse_train(pulses, settings: PulseSettings, n: int, dt: float) -> np.ndarra
     """The disturbance ``w`` on the grid ``t_k = k dt``, shape (n,).
 
     Each value holds over its step (zero-order hold): ``w_k`` is the pulse shape at ``t_k``.
+
+    Parameters
+    ----------
+    pulses : iterable of Pulse
+        The pulses (:func:`draw_pulses`); overlapping pulses add.
+    settings : PulseSettings
+        Gives the pulse shape (half-sine or rectangular).
+    n : int
+        Number of samples.
+    dt : float
+        Sample interval [s].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``w`` [N or N m, the unit of the pulses' peaks].
     """
     t = np.arange(n) * dt
     w = np.zeros(n)
@@ -129,6 +162,15 @@ def find_pulses(w, sample_rate: float, min_gap: float = 0.1) -> np.ndarray:
     A sample belongs to a pulse where ``|w - median(w)|`` exceeds the larger of 8 noise
     standard deviations (estimated robustly from the sample-to-sample differences) and a quarter
     of the largest excursion; excursions closer than ``min_gap`` [s] are one pulse.
+
+    Parameters
+    ----------
+    w : array_like, shape (N,)
+        The recorded perturbation [N or N m].
+    sample_rate : float
+        Sample rate of ``w`` [Hz].
+    min_gap : float
+        Excursions separated by less than this [s] are merged into one pulse.
 
     Returns
     -------

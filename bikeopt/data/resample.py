@@ -29,7 +29,23 @@ ATTENUATION_DB = 80.0
 
 
 def rational_ratio(rate_in: float, rate_out: float) -> tuple[int, int]:
-    """``(up, down)`` with ``rate_out / rate_in = up / down`` exactly (to 1e-9), both <= 1000."""
+    """``(up, down)`` with ``rate_out / rate_in = up / down`` exactly (to 1e-9), both <= 1000.
+
+    Parameters
+    ----------
+    rate_in, rate_out : float
+        Input and output sample rates [Hz], > 0.
+
+    Returns
+    -------
+    up, down : int
+        The reduced fraction, each at most 1000.
+
+    Raises
+    ------
+    BikeoptInputError
+        If a rate is not positive or the ratio is no such fraction.
+    """
     for name, rate in (("rate_in", rate_in), ("rate_out", rate_out)):
         if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
             raise BikeoptInputError(name, rate, "a sample rate > 0 Hz", "resample")
@@ -46,7 +62,17 @@ def antialias_filter(up: int, down: int) -> np.ndarray:
     """FIR taps (at the up-sampled rate, unit DC gain) of the anti-alias filter.
 
     Frequencies are normalised to the up-sampled rate; the output Nyquist frequency is
-    ``1 / (2 max(up, down))`` of it.
+    ``1 / (2 max(up, down))`` of it. Cached: the returned array is read-only.
+
+    Parameters
+    ----------
+    up, down : int
+        Up- and down-sampling factors (:func:`rational_ratio`).
+
+    Returns
+    -------
+    ndarray, shape (numtaps,)
+        Odd number of symmetric (linear-phase) taps, read-only.
     """
     nyquist_out = 0.5 / max(up, down)  # in cycles per up-sampled sample
     width = (1.0 - PASS_FRACTION) * nyquist_out
@@ -68,6 +94,7 @@ def resample(x, rate_in: float, rate_out: float, axis: int = -1) -> np.ndarray:
     rate_in, rate_out : float
         Sample rates [Hz]; their ratio must be a fraction ``up/down`` (both <= 1000).
     axis : int
+        Axis of ``x`` along which the samples run.
 
     Returns
     -------
@@ -90,6 +117,18 @@ def resample_time(time: np.ndarray, rate_in: float, rate_out: float) -> np.ndarr
     """Times [s] of :func:`resample`'s output: the same start ``t0``.
 
     For a whole-number decimation these are exactly every ``down``-th input time.
+
+    Parameters
+    ----------
+    time : ndarray, shape (N,)
+        Input sample times [s], regular at ``1 / rate_in``.
+    rate_in, rate_out : float
+        Input and output sample rates [Hz] (:func:`rational_ratio`).
+
+    Returns
+    -------
+    ndarray, shape (ceil(N * up / down),)
+        Output sample times [s].
     """
     up, down = rational_ratio(rate_in, rate_out)
     n_out = -(-time.shape[0] * up // down)
@@ -99,7 +138,21 @@ def resample_time(time: np.ndarray, rate_in: float, rate_out: float) -> np.ndarr
 
 
 def resample_run(run, rate_out: float):
-    """A :class:`~bikeopt.data.format.Run` resampled to ``rate_out`` [Hz] (every signal)."""
+    """A :class:`~bikeopt.data.format.Run` resampled to ``rate_out`` [Hz] (every signal).
+
+    Parameters
+    ----------
+    run : Run
+        The run to resample.
+    rate_out : float
+        Output sample rate [Hz]; its ratio to ``run.sample_rate`` must be a fraction
+        ``up/down`` with both <= 1000.
+
+    Returns
+    -------
+    Run
+        Same metadata, every signal anti-alias filtered and resampled (:func:`resample`).
+    """
     names = tuple(run.signals)
     stacked = resample(np.vstack([run.signals[n] for n in names]), run.sample_rate, rate_out,
                        axis=1)

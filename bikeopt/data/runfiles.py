@@ -25,9 +25,16 @@ def encode_run(columns: dict, order=COLUMNS, suffix: str = ".npy") -> bytes:
     Parameters
     ----------
     columns : dict of str to ndarray, shape (N,)
+        The columns to write, at least every name of ``order``.
     order : sequence of str
         Column order in the file.
     suffix : {".npy", ".csv"}
+        File format.
+
+    Returns
+    -------
+    bytes
+        The file's content; the same columns always give the same bytes.
     """
     arrays = [np.asarray(columns[name], dtype=np.float64) for name in order]
     if suffix == ".npy":
@@ -47,6 +54,20 @@ def encode_run(columns: dict, order=COLUMNS, suffix: str = ".npy") -> bytes:
 
 def decode_run(data: bytes, suffix: str, where: str) -> dict[str, np.ndarray]:
     """Columns of a run file: name -> float64 array of shape (N,).
+
+    Parameters
+    ----------
+    data : bytes
+        The file's content.
+    suffix : {".csv", ".npy"}
+        File format, from the file name.
+    where : str
+        The file, for error messages.
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N,)
+        Every name of :data:`~bikeopt.data.format.COLUMNS`.
 
     Raises
     ------

@@ -12,7 +12,23 @@ from bikeopt.data.pulses import find_pulses
 
 @dataclass(frozen=True)
 class GroupSummary:
-    """Runs of one (speed, condition): count, riders, durations [s], perturbations found."""
+    """Runs of one (speed, condition): count, riders, durations, perturbations found.
+
+    Attributes
+    ----------
+    speed : float
+        Nominal speed [m/s].
+    condition : str
+        One of :data:`~bikeopt.data.format.CONDITIONS`.
+    runs : int
+        Number of runs.
+    riders : int
+        Number of distinct riders.
+    duration_min, duration_mean, duration_max : float
+        Shortest, mean and longest run [s].
+    pulses : int
+        Perturbation pulses found in the runs' ``w`` (:func:`~bikeopt.data.pulses.find_pulses`).
+    """
 
     speed: float
     condition: str
@@ -28,6 +44,15 @@ def summarize(dataset: Dataset) -> list[GroupSummary]:
     """One :class:`GroupSummary` per (speed, condition) present, sorted by speed then condition.
 
     Perturbations are counted with :func:`bikeopt.data.pulses.find_pulses` on each run's ``w``.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        The dataset to summarize.
+
+    Returns
+    -------
+    list of GroupSummary
     """
     groups: dict = {}
     for r in dataset.runs:
@@ -46,7 +71,19 @@ def summarize(dataset: Dataset) -> list[GroupSummary]:
 
 
 def summary_text(dataset: Dataset) -> str:
-    """The table printed by ``bikeopt data check``."""
+    """The table printed by ``bikeopt data check``.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        The dataset to summarize.
+
+    Returns
+    -------
+    str
+        A header (kind, rate, runs, riders per subset), one row per (speed, condition) of
+        :func:`summarize` and a total row, newline-separated.
+    """
     subsets = {s: len({r.rider for r in dataset.runs if r.subset == s}) for s in SUBSETS}
     lines = [f"dataset {dataset.path}: {dataset.kind}, {dataset.sample_rate:g} Hz, "
              f"{len(dataset)} runs, ground truth: {'yes' if dataset.truth else 'no'}",

@@ -30,19 +30,52 @@ def _run_truth(dataset: Dataset, run_id: str, key: str):
 
 
 def truth_gains(dataset: Dataset, run_id: str) -> dict[str, float]:
-    """The gains that generated run ``run_id``, in the rider model's canonical order."""
+    """The gains that generated run ``run_id``, in the rider model's canonical order.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        A dataset with ground truth (a synthetic one).
+    run_id : str
+        A run listed in the ground truth.
+
+    Returns
+    -------
+    dict of str -> float
+        Gain name -> value, in the units of :data:`bikeopt.model.riders.GAIN_UNITS`.
+
+    Raises
+    ------
+    BikeoptInputError
+        If the dataset has no ground truth or does not list the run.
+    """
     gains = _run_truth(dataset, run_id, "runs")["gains"]
     order = dataset.truth["model"]["gain_names"]
     return {name: float(gains[name]) for name in order}
 
 
 def truth_signals(dataset: Dataset, run_id: str) -> dict[str, np.ndarray]:
-    """Noise-free signals of run ``run_id`` on the 5 ms grid (checked against the SHA-256
-    that truth.json lists, if it lists one).
+    """Noise-free signals of run ``run_id`` on the 5 ms simulation grid.
+
+    The file is checked against the SHA-256 that truth.json lists, if it lists one.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        A dataset with ground truth, loaded from a folder (``dataset.path``).
+    run_id : str
+        A run listed in the ground truth.
 
     Returns
     -------
     dict of str -> ndarray, shape (N_5ms,)
+        The columns of ``truth/<run_id>.npy`` (module docstring), in SI units.
+
+    Raises
+    ------
+    BikeoptInputError
+        If the dataset has no ground truth for the run, its file is missing or its checksum
+        differs.
     """
     info = _run_truth(dataset, run_id, "signals")
     path = dataset.path / info["file"]

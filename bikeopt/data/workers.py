@@ -22,7 +22,31 @@ _BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def run_riders(settings, jobs: list, folder: str, suffix: str, workers: int) -> list:
     """Run ``_make_rider`` for every ``(index, subset)`` of ``jobs`` in ``workers`` processes.
 
-    Returns the results in the order of ``jobs``, as the serial path would.
+    Parameters
+    ----------
+    settings : SynthSettings
+        Generator settings (:mod:`bikeopt.data.synthetic`), sent to the workers as JSON.
+    jobs : list of (int, str)
+        ``(rider index, subset)`` of each rider to generate.
+    folder : str
+        Dataset folder the workers write the run files into.
+    suffix : {".npy", ".csv"}
+        Run file format.
+    workers : int
+        Number of worker processes (each takes every ``workers``-th job).
+
+    Returns
+    -------
+    list of (str, dict, list)
+        Per job, in the order of ``jobs`` as the serial path would return them: the rider id,
+        its ground-truth record and its runs as ``(RunEntry, truth_info, facts)``.
+
+    Raises
+    ------
+    BikeoptInputError
+        A worker's input error, re-raised with its field, value and expectation.
+    RuntimeError
+        If a worker fails otherwise (with the end of its stderr).
     """
     env = dict(os.environ, **{k: "1" for k in _BLAS_THREADS})
     shares = [share for share in (jobs[i::workers] for i in range(workers)) if share]
@@ -64,6 +88,15 @@ def run_riders(settings, jobs: list, folder: str, suffix: str, workers: int) -> 
 
 
 def main() -> int:
+    """Worker entry point: generate the riders of the JSON job in ``sys.argv[1]``.
+
+    Prints ``{"results": [...]}`` on stdout, or ``{"error": {...}}`` for an input error.
+
+    Returns
+    -------
+    int
+        Exit status: 0 on success, 1 after an input error.
+    """
     from bikeopt.data.synthetic import SynthSettings, _make_rider
 
     job = json.loads(sys.argv[1])

@@ -25,7 +25,15 @@ FILE_FORMATS = ("npy", "csv")
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and os.replace."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder and os.replace.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; its folder is created.
+    data : bytes
+        The file's content.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
@@ -38,13 +46,37 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 
 def dumps_json(obj) -> bytes:
-    """Canonical JSON bytes (sorted keys, no NaN): the same object gives the same bytes."""
+    """Canonical JSON bytes (sorted keys, no NaN): the same object gives the same bytes.
+
+    Parameters
+    ----------
+    obj : object
+        A JSON-serializable object without NaN or infinity.
+
+    Returns
+    -------
+    bytes
+        UTF-8 JSON with an indentation of 1 and a final newline.
+    """
     return (json.dumps(obj, indent=1, sort_keys=True, allow_nan=False) + "\n").encode("utf-8")
 
 
 def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict | None = None,
               truth_order: tuple | None = None) -> tuple[RunEntry, dict | None]:
     """Write ``runs/<run_id><suffix>`` (and ``truth/<run_id>.npy``) atomically.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Dataset folder.
+    run : Run
+        The run to write.
+    suffix : {".npy", ".csv"}
+        Run file format.
+    truth_signals : dict of str -> ndarray, optional
+        Noise-free signals of the run, written to ``truth/<run_id>.npy``.
+    truth_order : tuple of str, optional
+        Field order of the truth file (default: the dict's order).
 
     Returns
     -------
@@ -78,14 +110,17 @@ class DatasetWriter:
     path : str or Path
         Dataset folder (created).
     kind : {"lateral", "steering"}
+        Perturbation kind of every run.
     sample_rate : float
-        [Hz], of every run.
+        Sample rate of every run [Hz].
     file_format : {"npy", "csv"}
         Run file format (docs/data.md); CSV for small sets and exchange, npy for large ones.
     overwrite : bool
         Replace an existing dataset in ``path`` (its manifest is removed first). Without it,
         a folder that already holds a manifest is an error.
 
+    Notes
+    -----
     Use :meth:`add` for each run, then :meth:`close` (which writes truth and manifest).
     """
 
@@ -118,10 +153,16 @@ class DatasetWriter:
         Parameters
         ----------
         run : Run
+            The run; its perturbation and sample rate must be the dataset's.
         truth_signals : dict of str to ndarray, optional
             Noise-free signals and inputs of the run, written to ``truth/<run_id>.npy``.
         truth_order : tuple of str, optional
             Field order of the truth file (default: the dict's order).
+
+        Returns
+        -------
+        RunEntry
+            The run's manifest entry, with the file's SHA-256.
         """
         if run.perturbation != self.kind or run.sample_rate != self.sample_rate:
             raise BikeoptInputError(f"run {run.run_id!r}", (run.perturbation, run.sample_rate),
@@ -131,7 +172,15 @@ class DatasetWriter:
         return entry
 
     def add_written(self, entry: RunEntry, truth_info: dict | None = None) -> None:
-        """Record a run whose files :func:`write_run` already wrote (e.g. in a worker process)."""
+        """Record a run whose files :func:`write_run` already wrote (e.g. in a worker process).
+
+        Parameters
+        ----------
+        entry : RunEntry
+            The manifest entry :func:`write_run` returned.
+        truth_info : dict, optional
+            ``{"file", "sha256"}`` of the run's truth file, if one was written.
+        """
         self.entries.append(entry)
         if truth_info is not None:
             self.truth_runs[entry.run_id] = truth_info
@@ -141,6 +190,25 @@ class DatasetWriter:
         """Write ``truth.json`` (if ``truth`` is given) and then the manifest.
 
         The truth's ``signals`` key is filled with the truth file of each run.
+
+        Parameters
+        ----------
+        truth : dict, optional
+            Ground truth (generator settings, gains per run, ...) for ``truth.json``.
+        description : str
+            Free text for the manifest.
+        generator : dict, optional
+            Generator name, version, settings and their hash, for the manifest.
+
+        Returns
+        -------
+        Manifest
+            The manifest written.
+
+        Raises
+        ------
+        BikeoptInputError
+            If no run was added.
         """
         if not self.entries:
             raise BikeoptInputError("runs", 0, "at least one run before close()", str(self.path))
@@ -171,13 +239,16 @@ def write_dataset(path, runs, *, kind: str | None = None, file_format: str = "np
     runs : Dataset or iterable of Run
         All with the same perturbation kind and sample rate.
     kind : str, optional
-        Default: the dataset's kind or the first run's perturbation.
+        Default: the first run's perturbation.
     file_format : {"npy", "csv"}
+        Run file format.
     truth : dict, optional
         Ground truth to write as ``truth.json`` (a loaded dataset's own truth is not copied
         unless given here).
     description : str
+        Free text for the manifest.
     overwrite : bool
+        Replace an existing dataset in ``path``.
 
     Returns
     -------
