@@ -77,6 +77,24 @@ class RiderAnalysis:
     missing: tuple
 
     def group(self, subset: str, condition: str) -> RiderGroup:
+        """The group of one subset and condition.
+
+        Parameters
+        ----------
+        subset : {"train", "validation"}
+            Subset of the riders.
+        condition : {"haptics-on", "haptics-off"}
+            Condition.
+
+        Returns
+        -------
+        RiderGroup
+
+        Raises
+        ------
+        BikeoptInputError
+            If the analysis has no such group (naming the groups it has).
+        """
         for g in self.groups:
             if g.subset == subset and g.condition == condition:
                 return g

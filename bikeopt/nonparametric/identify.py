@@ -88,6 +88,7 @@ class FirSettings:
             raise BikeoptInputError("cutoff", self.cutoff, "a cut-off > 0 Hz", where)
 
     def to_json(self) -> dict:
+        """The settings as a JSON object (tuples as lists)."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
 
@@ -113,6 +114,7 @@ class Exclusion:
 
     @property
     def reason(self) -> str:
+        """The exclusion as a sentence, e.g. ``FIR fit VAF of phi = 41.2 % < 60 % threshold``."""
         return (f"FIR fit VAF of {self.output} = {self.vaf:.1f} % < {self.threshold:g} % "
                 "threshold")
 
@@ -156,6 +158,7 @@ class RunFir:
 
     @property
     def excluded(self) -> bool:
+        """Whether the run is left out (:attr:`exclusion` is set)."""
         return self.exclusion is not None
 
     @property
@@ -196,6 +199,22 @@ class FirSet:
         return tuple(r.exclusion for r in self.runs if r.excluded)
 
     def run(self, run_id: str) -> RunFir:
+        """The FIR model of run ``run_id``.
+
+        Parameters
+        ----------
+        run_id : str
+            Id of a run of the set.
+
+        Returns
+        -------
+        RunFir
+
+        Raises
+        ------
+        BikeoptInputError
+            If no run has that id.
+        """
         for r in self.runs:
             if r.run_id == run_id:
                 return r

@@ -22,8 +22,20 @@ def _ms(c):
 
 
 def table(analysis: HapticsAnalysis) -> str:
-    """Markdown table: one row per speed (PSC_x per condition with its t-test, VAF_phi, delay
-    with its t-test)."""
+    """Markdown table of the chapter-2 results, one row per speed.
+
+    Parameters
+    ----------
+    analysis : HapticsAnalysis
+        The haptics analysis (:mod:`bikeopt.nonparametric.haptics`).
+
+    Returns
+    -------
+    str
+        The table: per speed the PSC_x mean (SD) of each condition [Hz] with their t-test,
+        the VAF of the roll FIR prediction [%] and the relative steer delay [ms] with its
+        t-test; "n/a" where there is nothing to test.
+    """
     head = ("| speed [m/s] | PSC_x on [Hz] | PSC_x off [Hz] | PSC_x t-test | VAF_phi [%] "
             "| delay [ms] | delay t-test |")
     rows = [head, "|" + " --- |" * 7]
@@ -47,7 +59,19 @@ def _describe(s: Sample | None, digits: int = 2) -> str:
 
 
 def sentences(analysis: HapticsAnalysis) -> list[str]:
-    """One sentence per speed and test, worded like section 2.4."""
+    """One sentence per speed and test, worded like section 2.4.
+
+    Parameters
+    ----------
+    analysis : HapticsAnalysis
+        The haptics analysis (:mod:`bikeopt.nonparametric.haptics`).
+
+    Returns
+    -------
+    list of str
+        For each speed, the PSC_x t-test and the delay t-test, each with its verdict at the
+        5 % level.
+    """
     out = []
     for c in analysis.speeds:
         t = c.psc_test
@@ -73,7 +97,19 @@ def _test_json(t):
 
 
 def to_json(analysis: HapticsAnalysis) -> dict:
-    """Every number of the analysis as plain JSON types (NaN as null)."""
+    """Every number of the analysis as plain JSON types (NaN as null).
+
+    Parameters
+    ----------
+    analysis : HapticsAnalysis
+        The haptics analysis (:mod:`bikeopt.nonparametric.haptics`).
+
+    Returns
+    -------
+    dict
+        Per speed the PSC per condition and rider [Hz], the VAFs [%], the delays [ms] and
+        the t-tests, plus the definitions used (PSC signal, VAF form, delay sign).
+    """
     speeds = []
     for c in analysis.speeds:
         speeds.append({

@@ -32,7 +32,19 @@ SUMMARY, IRFS, NONPARAMETRIC = "fir.json", "irfs.npz", "nonparametric.npz"
 
 
 def strict_json(obj):
-    """``obj`` with NaN and infinities replaced by None, recursively (strict JSON)."""
+    """``obj`` with NaN and infinities replaced by None, recursively (strict JSON).
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists, tuples and scalars (NumPy scalars included).
+
+    Returns
+    -------
+    object
+        The same structure with dict keys as str, tuples as lists, NumPy numbers as Python
+        numbers and non-finite floats as None.
+    """
     if isinstance(obj, dict):
         return {str(k): strict_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -45,7 +57,20 @@ def strict_json(obj):
 
 
 def write_npz(path, arrays: dict) -> Path:
-    """``numpy.savez`` into ``path`` through a temporary file and ``os.replace``."""
+    """``numpy.savez`` into ``path`` through a temporary file and ``os.replace``.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; its folder is created.
+    arrays : dict of str -> array_like
+        Arrays by name (names may contain ``/``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
@@ -60,7 +85,21 @@ def write_npz(path, arrays: dict) -> Path:
 
 
 def write_json(path, obj) -> Path:
-    """Indented strict JSON, atomically."""
+    """Indented strict JSON, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file.
+    obj : object
+        JSON-serializable content; NaN and infinities are written as null
+        (:func:`strict_json`).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     import json
 
     return atomic_write_text(path, json.dumps(strict_json(obj), indent=1, allow_nan=False)
@@ -68,7 +107,20 @@ def write_json(path, obj) -> Path:
 
 
 def provenance(dataset, settings) -> dict:
-    """Where the results came from: bikeopt version, dataset and settings."""
+    """Where the results came from: bikeopt version, dataset and settings.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        The dataset analysed (its path, kind, sample rate, number of runs and, when loaded
+        from a folder, the SHA-256 of its manifest).
+    settings : FirSettings
+        The FIR settings (:meth:`~bikeopt.nonparametric.identify.FirSettings.to_json`).
+
+    Returns
+    -------
+    dict
+    """
     info = {"bikeopt_version": __version__, "dataset": {
         "path": str(dataset.path) if dataset.path is not None else None,
         "kind": dataset.kind, "sample_rate": dataset.sample_rate, "runs": len(dataset.runs)}}
@@ -84,7 +136,25 @@ def _speed(v: float) -> str:
 
 
 def summary(firset, analysis, dataset, np_rate: float) -> dict:
-    """The content of ``fir.json``."""
+    """The content of ``fir.json``.
+
+    Parameters
+    ----------
+    firset : FirSet
+        FIR models of every run (:func:`~bikeopt.nonparametric.identify.identify_runs`).
+    analysis : RiderAnalysis
+        Groups and median riders (:func:`~bikeopt.nonparametric.groups.analyse_riders`).
+    dataset : Dataset
+        The dataset analysed (for the provenance).
+    np_rate : float
+        Sample rate of ``nonparametric.npz`` [Hz], recorded in the summary.
+
+    Returns
+    -------
+    dict
+        Provenance, VAF definitions, runs, exclusions, groups and the file names (module
+        docstring).
+    """
     s = firset.settings
     runs = [{"run_id": r.run_id, "rider": r.rider, "speed": r.speed, "condition": r.condition,
              "subset": r.subset, "fit_vaf_percent": dict(r.fit_vaf), "method": r.method,
@@ -118,7 +188,20 @@ def summary(firset, analysis, dataset, np_rate: float) -> dict:
 
 
 def irf_arrays(firset, analysis) -> dict:
-    """The content of ``irfs.npz``."""
+    """The content of ``irfs.npz``.
+
+    Parameters
+    ----------
+    firset : FirSet
+        FIR models of every run.
+    analysis : RiderAnalysis
+        Groups with their mean, standard deviation and median-rider IRFs.
+
+    Returns
+    -------
+    dict of str -> ndarray
+        ``lags`` [s] and the IRFs keyed as in the module docstring.
+    """
     arrays = {"lags": firset.runs[0].lags}
     for r in firset.runs:
         for o in firset.settings.outputs:
@@ -136,7 +219,22 @@ def irf_arrays(firset, analysis) -> dict:
 
 
 def nonparametric_arrays(analysis, dataset, np_rate: float) -> dict:
-    """The content of ``nonparametric.npz``: outputs and ``w`` resampled to ``np_rate``."""
+    """The content of ``nonparametric.npz``: outputs and ``w`` resampled to ``np_rate``.
+
+    Parameters
+    ----------
+    analysis : RiderAnalysis
+        Its ``nonparametric`` outputs (run id -> output -> array at ``analysis.sample_rate``).
+    dataset : Dataset
+        The dataset analysed (for each run's ``w`` and time).
+    np_rate : float
+        Output sample rate [Hz].
+
+    Returns
+    -------
+    dict of str -> ndarray
+        ``sample_rate``, ``time`` [s] and ``<run_id>/<name>`` for ``w`` and each output.
+    """
     arrays = {"sample_rate": np.array(float(np_rate)), "time": np.empty(0)}
     fs = analysis.sample_rate
     by_id = {r.run_id: r for r in dataset.runs}
@@ -157,6 +255,7 @@ def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0)
     Parameters
     ----------
     out : str or Path
+        Output folder (created).
     firset, analysis, dataset
         From :func:`~bikeopt.nonparametric.identify.identify_runs` and
         :func:`~bikeopt.nonparametric.groups.analyse_riders` on ``dataset``.
@@ -182,6 +281,11 @@ def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0)
 
 def load_nonparametric(out) -> tuple[float, np.ndarray, dict]:
     """Read ``nonparametric.npz`` of a ``bikeopt fir`` folder.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder of ``bikeopt fir``.
 
     Returns
     -------

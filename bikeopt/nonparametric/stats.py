@@ -27,9 +27,11 @@ class Sample:
     Attributes
     ----------
     n : int
+        Number of values.
     mean : float
+        Sample mean, in the unit of the values.
     sd : float
-        ``ddof = 1``.
+        Sample standard deviation (``ddof = 1``).
     """
 
     n: int
@@ -37,7 +39,17 @@ class Sample:
     sd: float
 
     def describe(self, digits: int = 2) -> str:
-        """``"M = 0.79, SD = 0.08"``."""
+        """Mean and SD as section 2.4 prints them, e.g. ``"M = 0.79, SD = 0.08"``.
+
+        Parameters
+        ----------
+        digits : int
+            Decimals of both numbers.
+
+        Returns
+        -------
+        str
+        """
         return f"M = {self.mean:.{digits}f}, SD = {self.sd:.{digits}f}"
 
 
@@ -48,6 +60,7 @@ class TTest:
     Attributes
     ----------
     kind : {"two-sample", "one-sample"}
+        Which test.
     samples : tuple of Sample
         Both groups (two-sample) or the one group (one-sample).
     t : float
@@ -65,12 +78,34 @@ class TTest:
     p: float
 
     def significant(self, alpha: float = 0.05) -> bool:
-        """Whether ``p < alpha`` (the thesis tests at 95 % confidence)."""
+        """Whether ``p < alpha`` (the thesis tests at 95 % confidence).
+
+        Parameters
+        ----------
+        alpha : float
+            Significance level.
+
+        Returns
+        -------
+        bool
+        """
         return self.p < alpha
 
     def describe(self, digits: int = 2) -> str:
-        """``"t(38) = 1.00, p = 0.3222"`` (dof printed as an integer when it is one;
-        p to the four decimals of section 2.4, ``p < 0.0001`` when that rounds to zero)."""
+        """The test as section 2.4 prints it, e.g. ``"t(38) = 1.00, p = 0.3222"``.
+
+        The degrees of freedom are printed as an integer when they are one, ``p`` to the four
+        decimals of section 2.4 (``p < 0.0001`` when that rounds to zero).
+
+        Parameters
+        ----------
+        digits : int
+            Decimals of ``t``.
+
+        Returns
+        -------
+        str
+        """
         dof = f"{self.dof:.0f}" if float(self.dof).is_integer() else f"{self.dof:.2f}"
         p = "p < 0.0001" if self.p < 0.00005 else f"p = {self.p:.4f}"
         return f"t({dof}) = {self.t:.{digits}f}, {p}"
@@ -91,7 +126,12 @@ def two_sample(a, b) -> TTest:
     Parameters
     ----------
     a, b : array_like, shape (n_a,), (n_b,)
-        The two groups (e.g. PSC_x of haptics on and off at one speed).
+        The two groups (e.g. PSC_x of haptics on and off at one speed), at least 2 finite
+        values each.
+
+    Returns
+    -------
+    TTest
     """
     where = "two-sample t-test"
     a, sa = _sample(a, "a", where)
@@ -112,6 +152,10 @@ def one_sample(a, popmean: float = 0.0) -> TTest:
         The sample (e.g. relative delays at one speed).
     popmean : float
         Hypothesised mean, default 0.
+
+    Returns
+    -------
+    TTest
     """
     a, sa = _sample(a, "a", "one-sample t-test")
     with warnings.catch_warnings():
