@@ -49,7 +49,18 @@ class Misalignment:
         return rotation_xyz(self.phi, self.theta, self.psi).T
 
     def to_bicycle(self, vectors) -> np.ndarray:
-        """Rotate sensor-frame vectors, shape (N, 3) or (3,), into the bicycle frame."""
+        """Rotate sensor-frame vectors, shape (N, 3) or (3,), into the bicycle frame.
+
+        Parameters
+        ----------
+        vectors : array_like, shape (N, 3) or (3,)
+            Readings in the sensor frame (any unit).
+
+        Returns
+        -------
+        ndarray, same shape
+            ``R_IMU v`` for each vector (eq. A.6), in the same unit.
+        """
         return np.asarray(vectors, dtype=float) @ self.matrix.T
 
 

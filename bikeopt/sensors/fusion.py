@@ -34,8 +34,9 @@ def complementary_roll(gyro, pseudo: PseudoRoll, dt: float, alpha: float = 0.002
     gyro : array_like, shape (N, 3)
         Bicycle-frame angular velocity [rad/s] (bias removed if known).
     pseudo : PseudoRoll
+        Pseudo measurement of the roll, shape (N,) like the gyro.
     dt : float
-        [s].
+        Sample interval [s].
     alpha : float
         In (0, 1); thesis 0.0022 at 1 kHz.
     phi0 : float
@@ -97,8 +98,9 @@ def kalman_roll(gyro, pseudo: PseudoRoll, dt: float, q_phi: float = 9e-4, q_bias
     gyro : array_like, shape (N, 3)
         Bicycle-frame angular velocity [rad/s].
     pseudo : PseudoRoll
+        Pseudo measurement of the roll, shape (N,) like the gyro.
     dt : float
-        [s].
+        Sample interval [s].
     q_phi, q_bias : float
         Process noise intensities [rad^2/s], [(rad/s)^2/s] (thesis 9e-4 and 3e-4).
     r : float
@@ -113,6 +115,7 @@ def kalman_roll(gyro, pseudo: PseudoRoll, dt: float, q_phi: float = 9e-4, q_bias
     Returns
     -------
     KalmanRoll
+        Posterior roll and bias with their variances, shape (N,) each.
     """
     wx = as_vectors(gyro, "gyro")[:, 0]
     _check_pseudo(pseudo, wx.size)
@@ -142,7 +145,7 @@ def kalman_heading(psidot, psi_mag, dt: float, q_psi: float, q_bias: float, r: f
     psi_mag : array_like, shape (N,)
         Magnetometer heading [rad], unwrapped (eq. B.20).
     dt : float
-        [s].
+        Sample interval [s].
     q_psi, q_bias : float
         Process noise intensities [rad^2/s], [(rad/s)^2/s].
     r : float
@@ -175,6 +178,24 @@ def complementary_fuse(rate, absolute, dt: float, alpha: float, initial: float =
 
     Used for heading with the magnetometer heading of eq. B.20 (thesis Fig. B.4: alpha =
     0.00027). It is a first-order linear recursion, evaluated with :func:`scipy.signal.lfilter`.
+
+    Parameters
+    ----------
+    rate : array_like, shape (N,)
+        Angular rate [rad/s] (for heading, ``psi'`` of eq. B.4).
+    absolute : array_like, shape (N,)
+        Absolute measurement of the angle [rad], same shape as ``rate``.
+    dt : float
+        Sample interval [s].
+    alpha : float
+        Weight of the absolute measurement, in (0, 1).
+    initial : float
+        Estimate before the first sample [rad].
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The fused angle [rad].
     """
     alpha = _fraction("alpha", alpha)
     rate = np.asarray(rate, dtype=float)

@@ -39,7 +39,18 @@ class HardIronFit:
     rms_residual: float
 
     def corrected(self, readings) -> np.ndarray:
-        """``B_p - V``, shape (N, 3) [uT] (eq. B.17)."""
+        """``B_p - V``, shape (N, 3) [uT] (eq. B.17).
+
+        Parameters
+        ----------
+        readings : array_like, shape (N, 3) or (3,)
+            Raw magnetometer readings ``B_p``, sensor frame [uT].
+
+        Returns
+        -------
+        ndarray, same shape
+            The readings with the hard-iron offset removed [uT].
+        """
         return np.asarray(readings, dtype=float) - np.asarray(self.offset)
 
 
@@ -108,8 +119,22 @@ def tilt_compensated_heading(field, phi) -> np.ndarray:
 
 
 def relative_heading(heading, reference_samples: int = 100) -> np.ndarray:
-    """Heading relative to the start: subtract the mean of the first ``reference_samples``
-    (the thesis subtracts the first value; a short mean keeps its noise out of the offset)."""
+    """Heading relative to the start: minus the mean of its first ``reference_samples``.
+
+    The thesis subtracts the first value; a short mean keeps its noise out of the offset.
+
+    Parameters
+    ----------
+    heading : array_like, shape (N,)
+        Heading [rad], unwrapped.
+    reference_samples : int
+        Samples averaged for the reference (at least 1, at most N).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Heading relative to the start [rad].
+    """
     heading = np.asarray(heading, dtype=float)
     n = max(1, min(int(reference_samples), heading.size))
     return heading - heading[:n].mean()

@@ -36,7 +36,7 @@ def euler_rates(gyro, phi, theta=0.0):
     Returns
     -------
     phidot, psidot : ndarray, shape (N,)
-        [rad/s].
+        Roll and heading rates [rad/s].
     """
     w = as_vectors(gyro, "gyro")
     phi = np.asarray(phi, dtype=float)
@@ -51,7 +51,7 @@ def integrate(rate, dt: float, detrend: str = "linear", cutoff: float = 0.05) ->
     Parameters
     ----------
     rate : array_like, shape (N,)
-        [rad/s].
+        Angular rate [rad/s].
     dt : float
         Sample interval [s].
     detrend : {"highpass", "linear"}
@@ -83,6 +83,17 @@ def integrate(rate, dt: float, detrend: str = "linear", cutoff: float = 0.05) ->
 
 def offline_orientation(gyro, dt: float, detrend: str = "linear", cutoff: float = 0.05):
     """Roll, then heading, by detrended integration of eq. B.3-B.4 (zero pitch).
+
+    Parameters
+    ----------
+    gyro : array_like, shape (N, 3)
+        Body angular velocity, bicycle frame [rad/s].
+    dt : float
+        Sample interval [s].
+    detrend : {"highpass", "linear"}
+        Drift removal of :func:`integrate`.
+    cutoff : float
+        High-pass cut-off [Hz] for ``detrend="highpass"``.
 
     Returns
     -------

@@ -31,18 +31,57 @@ RATE_KNOT_SPACING = 0.02
 
 
 def speed_roll(omega_z, speed, g: float = GRAVITY) -> np.ndarray:
-    """Eq. B.5: ``phi_d = atan(omega_z v / g)``, the roll of a steady turn [rad]."""
+    """Eq. B.5: ``phi_d = atan(omega_z v / g)``, the roll of a steady turn [rad].
+
+    Parameters
+    ----------
+    omega_z : array_like, shape (N,)
+        Body yaw rate, bicycle frame [rad/s].
+    speed : array_like, shape (N,) or float
+        Forward speed [m/s].
+    g : float
+        Gravitational acceleration [m/s^2].
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``phi_d`` [rad].
+    """
     return np.arctan(np.asarray(omega_z, dtype=float) * np.asarray(speed, dtype=float) / g)
 
 
 def rate_roll(omega_y, omega_z) -> np.ndarray:
-    """Eq. B.6: ``phi_omega = atan(omega_y / omega_z)`` [rad] (``+-pi/2`` when ``omega_z = 0``)."""
+    """Eq. B.6: ``phi_omega = atan(omega_y / omega_z)`` [rad] (``+-pi/2`` when ``omega_z = 0``).
+
+    Parameters
+    ----------
+    omega_y, omega_z : array_like, shape (N,)
+        Body pitch and yaw rates, bicycle frame [rad/s].
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``phi_omega`` [rad], in ``[-pi/2, pi/2]``.
+    """
     wy, wz = np.asarray(omega_y, dtype=float), np.asarray(omega_z, dtype=float)
     return np.arctan2(wy * np.where(wz < 0, -1.0, 1.0), np.abs(wz))
 
 
 def weight(phi_hat, phi_bar2: float = 0.05):
-    """Eq. B.8: ``W = exp(-phi_hat^2 / phi_bar^2)``; ``phi_bar2`` is ``phi_bar^2`` [rad^2]."""
+    """Eq. B.8: ``W = exp(-phi_hat^2 / phi_bar^2)``; ``phi_bar2`` is ``phi_bar^2`` [rad^2].
+
+    Parameters
+    ----------
+    phi_hat : array_like or float
+        Current roll estimate [rad].
+    phi_bar2 : float
+        ``phi_bar^2`` [rad^2], > 0.
+
+    Returns
+    -------
+    ndarray or float
+        ``W`` in (0, 1], same shape as ``phi_hat``.
+    """
     return np.exp(-np.square(phi_hat) / phi_bar2)
 
 
@@ -51,6 +90,16 @@ def accelerometer_roll(accel) -> np.ndarray:
 
     Gravity as seen by the sensor is ``-accel``; ``atan(G_y / G_z)`` is the roll only when
     gravity is the sole acceleration (at rest, not in a turn).
+
+    Parameters
+    ----------
+    accel : array_like, shape (N, 3)
+        Specific force, bicycle frame [m/s^2].
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Roll [rad].
     """
     a = as_vectors(accel, "accel")
     return np.arctan2(-a[:, 1], -a[:, 2])
@@ -66,16 +115,16 @@ def angular_acceleration(time, gyro, knot_spacing: float = RATE_KNOT_SPACING) ->
     Parameters
     ----------
     time : array_like, shape (N,)
-        [s].
+        Sample times [s].
     gyro : array_like, shape (N, 3)
-        [rad/s].
+        Body angular velocity [rad/s].
     knot_spacing : float
-        [s].
+        Knot spacing of the spline [s].
 
     Returns
     -------
     ndarray, shape (N, 3)
-        [rad/s^2].
+        Angular acceleration [rad/s^2].
     """
     w = as_vectors(gyro, "gyro")
     return np.stack([spline_derivatives(time, w[:, i], knot_spacing, "gyroscope rate").rate
@@ -123,6 +172,10 @@ class PseudoRoll:
         position : array_like, shape (3,)
             IMU position from the rear contact point, bicycle frame, z down [m]
             (``"kinematic"``).
+
+        Returns
+        -------
+        PseudoRoll
         """
         phi_bar2 = require_positive("phi_bar2", phi_bar2, "pseudo roll")
         if source == "sanjurjo":
@@ -152,7 +205,18 @@ class PseudoRoll:
                                 "pseudo roll")
 
     def fused(self, phi_hat) -> np.ndarray:
-        """Eq. B.7 with ``W`` evaluated at the given roll estimates, shape (N,)."""
+        """Eq. B.7 with ``W`` evaluated at the given roll estimates, shape (N,).
+
+        Parameters
+        ----------
+        phi_hat : array_like, shape (N,) or float
+            Roll estimates [rad] at which the weight of eq. B.8 is evaluated.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            ``phi_m = W phi_d + (1 - W) phi_omega`` [rad].
+        """
         W = weight(phi_hat, self.phi_bar2)
         return W * self.primary + (1.0 - W) * self.secondary
 

@@ -54,7 +54,27 @@ _CALIBRATION_KEYS = {"upright", "vertical", "magnetometer", "oscillation", "hand
 
 @dataclass(frozen=True)
 class RawRun:
-    """One ride as ``raw.json`` describes it (file relative to the folder)."""
+    """One ride as ``raw.json`` describes it.
+
+    Attributes
+    ----------
+    run_id : str
+        Unique name of the ride: letters, digits and ``_ . + -``.
+    file : str
+        The ride log, relative to the raw folder.
+    rider : str
+        Rider identifier.
+    speed : float
+        Nominal forward speed [m/s].
+    condition : {"haptics-on", "haptics-off"}
+        Steer-by-wire haptic feedback during the ride.
+    subset : {"train", "validation"}
+        Which half of the riders the ride belongs to.
+    quiet : float
+        Initial steady stretch [s] for the gyroscope bias and the initial roll (0: none).
+    trim_start : float
+        Seconds dropped from the start of the converted run.
+    """
 
     run_id: str
     file: str
@@ -66,6 +86,7 @@ class RawRun:
     trim_start: float = 0.0
 
     def to_json(self) -> dict:
+        """The ride as a JSON object of the ``runs`` list of ``raw.json``."""
         return {k: getattr(self, k) for k in ("run_id", "file", "rider", "speed", "condition",
                                                "subset", "quiet", "trim_start")}
 
@@ -77,8 +98,9 @@ class RawManifest:
     Attributes
     ----------
     folder : Path
+        The raw folder; file names are relative to it.
     sample_rate : float
-        [Hz] of every recording.
+        Sample rate of every recording [Hz].
     upright, vertical : str
         Static calibration files (appendix A).
     magnetometer : str or None
@@ -90,6 +112,7 @@ class RawManifest:
     handlebar : tuple of (float, float) or None
         ``(I_H, b_m)`` given directly.
     runs : tuple of RawRun
+        The rides, in ``raw.json`` order.
     truth : str or None
         Ground-truth JSON file, if the recordings are synthetic.
     imu_position : tuple of 3 float or None
@@ -110,9 +133,21 @@ class RawManifest:
     imu_position: tuple | None = None
 
     def path(self, relative: str) -> Path:
+        """A file of the folder by its name relative to it.
+
+        Parameters
+        ----------
+        relative : str
+            File name relative to :attr:`folder` (as ``raw.json`` gives it).
+
+        Returns
+        -------
+        Path
+        """
         return self.folder / relative
 
     def to_json(self) -> dict:
+        """The manifest as the JSON object of ``raw.json`` (optional keys only if set)."""
         cal = {"upright": self.upright, "vertical": self.vertical}
         if self.magnetometer:
             cal["magnetometer"] = self.magnetometer
@@ -133,7 +168,18 @@ class RawManifest:
 
 
 def write_raw_manifest(manifest: RawManifest) -> Path:
-    """Write ``raw.json`` into ``manifest.folder``."""
+    """Write ``raw.json`` into ``manifest.folder``.
+
+    Parameters
+    ----------
+    manifest : RawManifest
+        The manifest; its folder is created if needed.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     path = manifest.folder / RAW_MANIFEST
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(manifest.to_json(), indent=1) + "\n", encoding="utf-8")
@@ -141,7 +187,23 @@ def write_raw_manifest(manifest: RawManifest) -> Path:
 
 
 def read_raw_manifest(folder) -> RawManifest:
-    """Read and validate ``folder/raw.json`` (files are checked to exist)."""
+    """Read and validate ``folder/raw.json`` (files are checked to exist).
+
+    Parameters
+    ----------
+    folder : str or Path
+        The raw folder.
+
+    Returns
+    -------
+    RawManifest
+
+    Raises
+    ------
+    BikeoptInputError
+        Naming ``raw.json``, the key and what was expected, for a missing folder or file, bad
+        JSON, an unknown key or a bad value.
+    """
     folder = Path(folder)
     where = str(folder / RAW_MANIFEST)
     if not (folder / RAW_MANIFEST).is_file():

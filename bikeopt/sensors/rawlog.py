@@ -96,6 +96,7 @@ class RawLog:
 
     @property
     def time(self) -> np.ndarray:
+        """Sample times [s] (the ``time_s`` column), shape (N,)."""
         return self.columns[TIME]
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -104,16 +105,43 @@ class RawLog:
         return self.columns[name]
 
     def vectors(self, names) -> np.ndarray:
-        """Columns stacked as an (N, 3) array, e.g. ``log.vectors(GYROSCOPE)``."""
+        """Columns stacked as an (N, 3) array, e.g. ``log.vectors(GYROSCOPE)``.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Three canonical column names (x, y, z), e.g. :data:`GYROSCOPE`.
+
+        Returns
+        -------
+        ndarray, shape (N, 3)
+            In the columns' unit, sensor axes.
+        """
         return np.stack([self[n] for n in names], axis=-1)
 
     @property
     def has_magnetometer(self) -> bool:
+        """Whether the log has the three magnetometer columns."""
         return all(n in self.columns for n in MAGNETOMETER)
 
 
 def write_raw_log(path, columns: dict) -> Path:
-    """Write columns (canonical names, arrays of equal length) as a raw-log CSV file."""
+    """Write columns (canonical names, arrays of equal length) as a raw-log CSV file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file (its folder is created); written through a temporary file and
+        ``os.replace``.
+    columns : dict of str -> array_like, shape (N,)
+        Canonical column names (module docstring) -> values in their SI unit; written in the
+        canonical column order with 9 significant digits.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     order = [c for c in KNOWN_COLUMNS if c in columns]
     unknown = sorted(set(columns) - set(KNOWN_COLUMNS))

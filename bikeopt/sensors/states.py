@@ -122,8 +122,19 @@ class Settings:
                                         "sensor settings")
 
     def tuning(self, name: str) -> float:
-        """``q_phi``, ``r`` or ``roll_alpha``: the value set, else the pseudo measurement's
-        default (:data:`PSEUDO_TUNING`)."""
+        """A roll-filter tuning value: the one set, else the pseudo measurement's default.
+
+        Parameters
+        ----------
+        name : {"q_phi", "r", "roll_alpha"}
+            The setting.
+
+        Returns
+        -------
+        float
+            The value set, or, if it is None, that of :data:`PSEUDO_TUNING` for
+            :attr:`roll_pseudo`.
+        """
         value = getattr(self, name)
         return PSEUDO_TUNING[self.roll_pseudo][name] if value is None else float(value)
 

@@ -52,7 +52,18 @@ class DoublePDGains:
                 raise BikeoptInputError(name, value, "a gain >= 0", "double PD gains")
 
     def for_condition(self, condition: str) -> DoublePDGains:
-        """The gains for ``"haptics-on"``, or ``T_PDH = 0`` (feedback off) for ``"haptics-off"``."""
+        """The gains for ``"haptics-on"``, or ``T_PDH = 0`` (feedback off) for ``"haptics-off"``.
+
+        Parameters
+        ----------
+        condition : {"haptics-on", "haptics-off"}
+            The experimental condition.
+
+        Returns
+        -------
+        DoublePDGains
+            These gains, or a copy with ``K_PH = K_DH = 0``.
+        """
         if condition == "haptics-on":
             return self
         if condition == "haptics-off":

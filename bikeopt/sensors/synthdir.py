@@ -26,7 +26,23 @@ from bikeopt.sensors.truth import Truth
 
 @dataclass(frozen=True)
 class RideSpec:
-    """Metadata of one synthetic ride and its truth."""
+    """Metadata of one synthetic ride and its truth.
+
+    Attributes
+    ----------
+    run_id : str
+        Name of the ride (its log file's stem).
+    rider : str
+        Rider identifier.
+    speed : float
+        Nominal forward speed [m/s].
+    condition : {"haptics-on", "haptics-off"}
+        Steer-by-wire haptic feedback.
+    subset : {"train", "validation"}
+        Which half of the riders the ride belongs to.
+    truth : Truth
+        The ride's true states and inputs, from which the raw logs are synthesized.
+    """
 
     run_id: str
     rider: str
@@ -156,8 +172,24 @@ def _write_truth(out: Path, rides, seed: int, lead_in: float) -> None:
 
 def demo_rides(n: int = 2, seed: int = 0, duration: float = 30.0,
                speeds=(2.6, 3.7, 4.5, 5.6)) -> list:
-    """``n`` seeded :func:`~bikeopt.sensors.truth.demo_truth` rides alternating the conditions
-    and cycling through ``speeds``."""
+    """``n`` seeded demo rides, alternating the conditions and cycling through ``speeds``.
+
+    Parameters
+    ----------
+    n : int
+        Number of rides, each with its own rider ``demo01``, ``demo02``, ...
+    seed : int
+        Seed of the first ride's :func:`~bikeopt.sensors.truth.demo_truth`; ride ``i`` uses
+        ``seed + i``.
+    duration : float
+        Length of each ride [s].
+    speeds : sequence of float
+        Forward speeds [m/s], used in turn.
+
+    Returns
+    -------
+    list of RideSpec
+    """
     from bikeopt.sensors.truth import demo_truth
 
     rides = []
@@ -172,8 +204,23 @@ def demo_rides(n: int = 2, seed: int = 0, duration: float = 30.0,
 
 
 def read_signal_table(path) -> dict:
-    """The fields of a structured ``.npy`` file (a dataset's ``truth/<run_id>.npy``) as float
-    arrays."""
+    """The fields of a structured ``.npy`` file (a dataset's ``truth/<run_id>.npy``).
+
+    Parameters
+    ----------
+    path : str or Path
+        A one-dimensional structured ``.npy`` array.
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N,)
+        Field name -> float array, in field order.
+
+    Raises
+    ------
+    BikeoptInputError
+        If the file cannot be read or is not such an array.
+    """
     path = Path(path)
     try:
         table = np.load(path, allow_pickle=False)
@@ -190,6 +237,16 @@ def truths_from_dataset(dataset) -> list:
     Uses the noise-free ``truth/<run_id>.npy`` signals where the dataset has them (synthetic
     experiments, 5 ms grid), otherwise the measured signals. The truth is extended to the
     run's duration by holding its last sample, so the converted run has the same length.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        A loaded lateral dataset.
+
+    Returns
+    -------
+    list of RideSpec
+        In the dataset's run order, each truth at the dataset's sample rate.
     """
     files = ((dataset.truth or {}).get("signals") or {}) if dataset.path else {}
     rides = []

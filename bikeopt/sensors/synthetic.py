@@ -112,7 +112,18 @@ class SensorModel:
         return 2.0 * math.pi / 2 ** int(self.encoder_bits)
 
     def quantize_angle(self, angle):
-        """An encoder reading of ``angle`` [rad] (unchanged if :attr:`noise_free`)."""
+        """An encoder reading of ``angle`` [rad] (unchanged if :attr:`noise_free`).
+
+        Parameters
+        ----------
+        angle : array_like
+            True angle [rad].
+
+        Returns
+        -------
+        ndarray
+            The angle rounded to a whole number of :attr:`encoder_step` [rad].
+        """
         if self.noise_free:
             return np.asarray(angle, dtype=float)
         q = self.encoder_step
@@ -131,7 +142,26 @@ def _noise(rng, model: SensorModel, std: float, shape):
 
 
 def imu_signals(truth: Truth, model: SensorModel, rng):
-    """Gyroscope, accelerometer and magnetometer readings, sensor axes, shape (N, 3) each."""
+    """Gyroscope, accelerometer and magnetometer readings, sensor axes, shape (N, 3) each.
+
+    Parameters
+    ----------
+    truth : Truth
+        The trajectory, at ``model.sample_rate``.
+    model : SensorModel
+        Mounting, biases, hard iron, field and noise levels.
+    rng : numpy.random.Generator or None
+        Source of the noise (may be None only if ``model.noise_free``).
+
+    Returns
+    -------
+    gyro : ndarray, shape (N, 3)
+        Angular velocity [rad/s], with bias and noise.
+    accel : ndarray, shape (N, 3)
+        Specific force [m/s^2], with noise.
+    mag : ndarray, shape (N, 3)
+        Magnetic field [uT], with hard iron and noise.
+    """
     speed_rate, phiddot, psiddot = truth.derivatives()
     zero = np.zeros_like(truth.time)
     omega = body_rates(truth.phi, zero, truth.phidot, zero, truth.psidot)
@@ -215,6 +245,15 @@ def static_logs(model: SensorModel | None = None, seconds: float = 2.0, rng=None
     bicycle standing on its rear wheel against a vertical door, gravity along ``-x``. The
     accelerometer reads the specific force ``-g`` seen through the IMU's misalignment.
 
+    Parameters
+    ----------
+    model : SensorModel, optional
+        Default ``SensorModel()``.
+    seconds : float
+        Length of each recording [s].
+    rng : numpy.random.Generator, optional
+        Source of the noise (required unless ``model.noise_free``).
+
     Returns
     -------
     upright, vertical : dict of str -> ndarray
@@ -240,6 +279,20 @@ def magnetometer_calibration_log(model: SensorModel | None = None, seconds: floa
 
     The orientation follows yaw, pitch and roll sweeps at incommensurate rates, so the readings
     cover the field sphere.
+
+    Parameters
+    ----------
+    model : SensorModel, optional
+        Default ``SensorModel()``.
+    seconds : float
+        Length of the recording [s].
+    rng : numpy.random.Generator, optional
+        Source of the noise (required unless ``model.noise_free``).
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N,)
+        Columns ``time_s`` and the magnetometer [uT].
     """
     model = model or SensorModel()
     n = int(round(seconds * model.sample_rate))
@@ -263,7 +316,32 @@ def oscillation_log(handlebar: Handlebar | None = None, spring_stiffness: float 
 
     The handlebar is released from rest at ``amplitude`` [rad] and oscillates freely under
     ``I_H delta'' + b_m delta' + 2 K alpha^2 delta = 0`` (exact solution); the encoder quantizes
-    the angle unless ``model.noise_free``. Defaults: ``Handlebar()``, ``SensorModel()``.
+    the angle unless ``model.noise_free``.
+
+    Parameters
+    ----------
+    handlebar : Handlebar, optional
+        ``I_H`` and ``b_m`` of the handlebar (default ``Handlebar()``, thesis C.2).
+    spring_stiffness : float
+        Stiffness ``K`` of each of the two springs [N/m].
+    moment_arm : float
+        Moment arm ``alpha`` of the springs about the steer axis [m].
+    amplitude : float
+        Initial angle [rad].
+    seconds : float
+        Length of the recording [s].
+    model : SensorModel, optional
+        Sample rate and encoder (default ``SensorModel()``).
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N,)
+        Columns ``time_s`` and ``handlebar_angle_rad``.
+
+    Raises
+    ------
+    BikeoptInputError
+        If the test would not be underdamped.
     """
     handlebar = handlebar or Handlebar()
     model = model or SensorModel()

@@ -85,6 +85,17 @@ class Truth:
 
         ``signals`` must hold ``phi, delta, psi, phidot, deltadot, T_delta, w``; the heading
         rate is the derivative of a cubic spline through ``psi`` unless ``psidot`` is given.
+
+        Parameters
+        ----------
+        run : Run or object
+            Anything with ``time`` [s], ``speed`` [m/s, scalar or per sample] and ``signals``
+            (name -> array, SI units); ``condition`` (default ``"haptics-on"``) and
+            ``run_id`` (for error messages) are optional.
+
+        Returns
+        -------
+        Truth
         """
         sig = run.signals
         missing = [k for k in SIGNALS if k != "psidot" and k not in sig]
@@ -98,8 +109,21 @@ class Truth:
                    **{k: sig[k] for k in SIGNALS if k != "psidot"})
 
     def resampled(self, rate: float) -> Truth:
-        """The trajectory on a uniform grid at ``rate`` Hz: cubic-spline interpolation, the
-        perturbation ``w`` held (zero-order hold, as the simulations apply it)."""
+        """The trajectory on a uniform grid at ``rate`` Hz.
+
+        States and speed are interpolated by cubic splines; the perturbation ``w`` is held
+        (zero-order hold, as the simulations apply it).
+
+        Parameters
+        ----------
+        rate : float
+            New sample rate [Hz], > 0.
+
+        Returns
+        -------
+        Truth
+            Starting at the same time, up to the last original sample.
+        """
         rate = require_positive("rate", rate, "truth")
         t = np.arange(0.0, self.time[-1] - self.time[0] + 0.5 / rate, 1.0 / rate) + self.time[0]
         t = t[t <= self.time[-1] + 1e-9]
@@ -117,7 +141,21 @@ class Truth:
                      for k in ("speed", "phidot", "psidot"))
 
     def shifted(self, lead_in: float) -> Truth:
-        """Prepend ``lead_in`` seconds of steady upright straight running (all states zero)."""
+        """Prepend ``lead_in`` seconds of steady straight running.
+
+        During the lead-in the rates, the torque and the perturbation are zero and the angles
+        and the speed hold their first values; the time axis then starts at 0.
+
+        Parameters
+        ----------
+        lead_in : float
+            Length of the lead-in [s], rounded to whole samples.
+
+        Returns
+        -------
+        Truth
+            ``self`` if the lead-in rounds to no sample.
+        """
         n = int(round(lead_in / self.dt))
         if n == 0:
             return self
