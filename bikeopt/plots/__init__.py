@@ -13,7 +13,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 
 def save(fig, path: str | os.PathLike) -> Path:
-    """Save ``fig`` to ``path`` (folders created, written atomically) and close it."""
+    """Save ``fig`` to ``path`` (folders created, written atomically) and close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure; closed afterwards.
+    path : str or os.PathLike
+        Destination; its suffix gives the format (default PNG), at 120 dpi.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")

@@ -12,7 +12,22 @@ _LABELS = {"w": "w [N]", "phidot": "roll rate [rad/s]", "deltadot": "steer rate 
 
 
 def signals_figure(sim, names=("w", "phi", "delta", "psi", "T_delta"), title=""):
-    """Stacked time histories of a :class:`~bikeopt.loop.closedloop.Simulation`."""
+    """Stacked time histories of a :class:`~bikeopt.loop.closedloop.Simulation`.
+
+    Parameters
+    ----------
+    sim : Simulation
+        A closed-loop simulation.
+    names : sequence of str
+        Signals to draw, one panel each (``"w"`` and those of ``sim.signals``; others are
+        left out).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     names = [n for n in names if n == "w" or n in sim.signals]
     fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.6 * len(names)))
     for ax, name in zip(np.atleast_1d(axes), names, strict=True):
@@ -30,7 +45,17 @@ def model_comparison(time, runs: dict, names=("delta", "phi", "T_delta"), title=
     Parameters
     ----------
     time : ndarray, shape (N,)
+        Sample times [s] of the simulations.
     runs : dict of label -> Simulation
+        One simulation per model, all of N samples.
+    names : sequence of str
+        Signals to draw, one panel each.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 2 * len(names)))
     for label, sim in runs.items():
@@ -50,7 +75,18 @@ def prediction_figure(time, cases: dict, channel: int = 0, label="roll rate [rad
 
     Parameters
     ----------
+    time : ndarray, shape (N,)
+        Sample times [s].
     cases : dict of title -> dict with ``true`` (N,) and one (N,) array per predictor label
+        One panel per case.
+    channel : int
+        Not used: the series of ``cases`` are drawn as given.
+    label : str
+        Label of the y axis (the signal and its unit).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, axes = plt.subplots(1, len(cases), sharey=True, figsize=(5 * len(cases), 3.2))
     for ax, (title, series) in zip(np.atleast_1d(axes), cases.items(), strict=True):
@@ -67,7 +103,19 @@ def prediction_figure(time, cases: dict, channel: int = 0, label="roll rate [rad
 
 
 def torque_decomposition(sim, title=""):
-    """Total, reflexive and intrinsic steer torque of the cocontraction model (Fig. 4.9)."""
+    """Total, reflexive and intrinsic steer torque of the cocontraction model (Fig. 4.9).
+
+    Parameters
+    ----------
+    sim : Simulation
+        A simulation of the cocontraction model (signals ``T_delta``, ``T_ref``, ``T_int``).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.plot(sim.time, sim.w, "--", color="gold", label="perturbation w [N m]")
     ax.plot(sim.time, sim["T_delta"], "k", lw=1.5, label="total T_delta")

@@ -13,7 +13,28 @@ _LABEL = {"delta": "steer [rad]", "phi": "roll [rad]", "psi": "heading [rad]",
 
 
 def fit_signals(run, out, names, dt, title="", seconds=10.0):
-    """Parametric (model), non-parametric (fitted) and measured signals of one run."""
+    """Parametric (model), non-parametric (fitted) and measured signals of one run.
+
+    Parameters
+    ----------
+    run : FitRun
+        The run (:class:`bikeopt.estimation.cost.FitRun`): its perturbation ``w``, its
+        ``targets`` (non-parametric outputs) and ``measured`` signals by channel.
+    out : ndarray, shape (N, n_outputs)
+        Model outputs of the run, columns in the order of ``names``.
+    names : sequence of str
+        Output names of the closed loop; of them ``delta, phi, psi, T_delta`` are drawn.
+    dt : float
+        Sample interval [s].
+    title : str
+        Figure title.
+    seconds : float
+        Length drawn from the start of the run [s].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     channels = [c for c in ("delta", "phi", "psi", "T_delta") if c in names]
     n = min(len(run.w), int(seconds / dt))
     t = dt * np.arange(n)
@@ -36,7 +57,21 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0):
 
 
 def gains_vs_speed(results, title=""):
-    """Each gain against speed per condition, error bars one thesis standard deviation."""
+    """Each gain against speed per condition, error bars one thesis standard deviation.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits of one model (:class:`bikeopt.estimation.result.FitResult`); their
+        ``problem["condition"]`` and ``problem["speed"]`` place them, ``std_thesis`` gives
+        the error bars.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     by = defaultdict(list)
     for r in results:
         by[r.problem["condition"]].append(r)
@@ -65,7 +100,20 @@ def gains_vs_speed(results, title=""):
 
 
 def vaf_boxplot(results, channels=("delta", "phi")):
-    """VAF of the fits against speed (Fig. 4.7)."""
+    """VAF of the fits against speed (Fig. 4.7).
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits (:class:`bikeopt.estimation.result.FitResult`) with their ``vaf`` [%] per
+        channel; non-finite VAFs are left out.
+    channels : sequence of str
+        Channels, one panel each.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     speeds = sorted({r.problem["speed"] for r in results})
     fig, axes = plt.subplots(1, len(channels), figsize=(5 * len(channels), 3.5), squeeze=False)
     for ax, c in zip(axes.flat, channels, strict=True):

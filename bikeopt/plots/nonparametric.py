@@ -28,7 +28,20 @@ def _label_cell(ax, i, j, speed, output, kind, n_rows):
         ax.set_xlabel("lag [s]")
 
 def irf_unit(output: str, kind: str = "lateral") -> str:
-    """Unit of an IRF from ``w`` to ``output``: output unit per (w unit x s)."""
+    """Unit of an IRF from ``w`` to ``output``: output unit per (w unit x s).
+
+    Parameters
+    ----------
+    output : str
+        A signal of :data:`bikeopt.data.format.UNITS`.
+    kind : {"lateral", "steering"}
+        Perturbation kind, which sets the unit of ``w``.
+
+    Returns
+    -------
+    str
+        E.g. ``"rad/(N s)"``.
+    """
     return f"{UNITS[output]}/({W_UNITS[kind]} s)"
 
 

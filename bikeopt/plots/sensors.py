@@ -35,6 +35,10 @@ def roll_figure(time, pseudo_comparison: dict, estimates: dict, truth=None):
         Roll [rad] of the fusion algorithms (a name containing "offline" is drawn dotted black).
     truth : ndarray, shape (N,), optional
         Ground-truth roll [rad].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     deg = 180.0 / math.pi
@@ -52,8 +56,25 @@ def roll_figure(time, pseudo_comparison: dict, estimates: dict, truth=None):
 
 
 def heading_figure(time, magnetometer, integrated, fused, truth=None):
-    """Fig. B.4: magnetometer heading, drifting Euler integration and their complementary fusion
-    (all [rad], shape (N,))."""
+    """Fig. B.4: magnetometer heading, drifting Euler integration and their fusion.
+
+    Parameters
+    ----------
+    time : ndarray, shape (N,)
+        Sample times [s].
+    magnetometer : ndarray, shape (N,)
+        Tilt-compensated magnetometer heading (eq. B.20) [rad].
+    integrated : ndarray, shape (N,)
+        Heading by integrating eq. B.4 [rad].
+    fused : ndarray, shape (N,)
+        Heading of the complementary filter [rad].
+    truth : ndarray, shape (N,), optional
+        Ground-truth heading [rad].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, ax = plt.subplots(figsize=(8, 3.8))
     deg = 180.0 / math.pi
     _truth_line(ax, time, truth, deg)
@@ -76,8 +97,14 @@ def steer_figure(time, samples, derivatives, window=None):
     time, samples : ndarray, shape (N,)
         Sample times [s] and encoder readings [rad].
     derivatives : SplineDerivatives
+        Spline angle, rate and acceleration at ``time``
+        (:func:`bikeopt.sensors.torque.spline_derivatives`).
     window : (float, float), optional
         Time range shown [s].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     t = np.asarray(time)
     keep = np.ones(t.size, bool) if window is None else (t >= window[0]) & (t <= window[1])
@@ -97,8 +124,21 @@ def steer_figure(time, samples, derivatives, window=None):
 
 
 def hard_iron_figure(readings, fit):
-    """Fig. B.3: magnetometer readings before and after the hard-iron correction, in units of
-    the fitted field strength."""
+    """Fig. B.3: magnetometer readings before and after the hard-iron correction.
+
+    Both clouds are drawn in units of the fitted field strength (at most about 3000 points).
+
+    Parameters
+    ----------
+    readings : array_like, shape (N, 3)
+        Raw magnetometer readings of the calibration recording [uT].
+    fit : HardIronFit
+        The fitted offset and field strength (:func:`bikeopt.sensors.magnetometer.fit_hard_iron`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     m = np.asarray(readings, dtype=float)
     step = max(1, m.shape[0] // 3000)
     raw = m[::step] / fit.radius
@@ -118,8 +158,27 @@ def hard_iron_figure(readings, fit):
 
 
 def oscillation_figure(time, angle, inertia: float, damping: float, stiffness: float):
-    """Fig. C.4: a spring-oscillation test and the model ``I theta'' + b theta' + k theta = 0``
-    with the fitted values, started from the measured angle at rest."""
+    """Fig. C.4: a spring-oscillation test against the fitted model.
+
+    The model ``I theta'' + b theta' + k theta = 0`` is started from the measured angle at rest.
+
+    Parameters
+    ----------
+    time : array_like, shape (N,)
+        Sample times [s].
+    angle : array_like, shape (N,)
+        Measured handlebar angle [rad].
+    inertia : float
+        Fitted ``I_H`` [kg m^2].
+    damping : float
+        Fitted ``b_m`` [N m s/rad].
+    stiffness : float
+        Spring stiffness about the steer axis ``k = 2 K alpha^2`` [N m/rad].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     t = np.asarray(time, dtype=float) - time[0]
     wn = math.sqrt(stiffness / inertia)
     zeta = damping / (2.0 * math.sqrt(stiffness * inertia))
@@ -149,6 +208,7 @@ def raw_folder_figures(raw_dir, out_dir, run_id: str | None = None, settings=Non
     run_id : str, optional
         Ride to draw (default: the first).
     settings : bikeopt.sensors.states.Settings, optional
+        State estimation settings (default ``Settings()``).
 
     Returns
     -------

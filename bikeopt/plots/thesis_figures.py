@@ -22,13 +22,44 @@ TABLE_4_1_MEAN_2_68 = [-55.10, 1.66, -89.90, 6.60, -0.99, 10.14, 25.89]
 
 def lateral_pull(n: int, amplitude: float = 100.0, start: float = 0.5, duration: float = 0.2,
                  dt: float = 0.005) -> np.ndarray:
-    """A single lateral pull of ``amplitude`` N, on the 5 ms grid."""
+    """A single rectangular lateral pull of ``amplitude`` N, on the 5 ms grid.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    amplitude : float
+        Force during the pull [N].
+    start : float
+        Onset [s].
+    duration : float
+        Length of the pull [s].
+    dt : float
+        Sample interval [s].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The perturbation ``w`` [N].
+    """
     t = dt * np.arange(n)
     return np.where((t >= start) & (t < start + duration), amplitude, 0.0)
 
 
 def closedloop_figures(out) -> list[Path]:
-    """Write Figs. 3.15-style, 3.17a-style and 4.9-style figures into ``out``."""
+    """Write Figs. 3.15-style, 3.17a-style and 4.9-style figures into ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+
+    Returns
+    -------
+    list of Path
+        ``models_after_first_pull.png``, ``prediction_roll_rate.png`` and
+        ``torque_decomposition.png``.
+    """
     out = Path(out)
     on = bicycle.steer_by_wire("on")
     n = 800
