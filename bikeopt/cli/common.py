@@ -6,7 +6,22 @@ import argparse
 
 
 def float_list(text: str) -> list[float]:
-    """Comma-separated floats, e.g. ``-111.62,1.8`` (use ``--opt=-1,...`` for a leading minus)."""
+    """Comma-separated floats, e.g. ``-111.62,1.8`` (use ``--opt=-1,...`` for a leading minus).
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+
+    Returns
+    -------
+    list of float
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If a part is not a number (argparse prints it as a one-line usage error).
+    """
     try:
         return [float(part) for part in text.split(",")]
     except ValueError:
@@ -15,7 +30,23 @@ def float_list(text: str) -> list[float]:
 
 
 def speed_range(text: str) -> tuple[float, float, float]:
-    """``START:STOP:STEP`` in m/s."""
+    """``START:STOP:STEP`` in m/s.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+
+    Returns
+    -------
+    start, stop, step : float
+        Speeds [m/s] with ``start < stop`` and ``step > 0``.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If the value is not three numbers of that form.
+    """
     parts = text.split(":")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP:STEP")

@@ -6,6 +6,13 @@ import sys
 
 
 def register(sub) -> None:
+    """Add the ``bikeopt data`` subcommand and its actions ``synth`` and ``check``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        Subcommands of the ``bikeopt`` parser (:func:`bikeopt.cli.main.build_parser`).
+    """
     p = sub.add_parser("data", help="synthetic experiments; validate a dataset",
                        description="Perturbation experiments as data (docs/data.md).")
     cmds = p.add_subparsers(dest="data_command", required=True, metavar="ACTION",
@@ -42,6 +49,23 @@ def register(sub) -> None:
 
 
 def run_synth(args) -> int:
+    """Generate a synthetic dataset with ground truth (``bikeopt data synth``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt data synth`` (``bikeopt data synth --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For bad generator settings or an existing dataset without ``--force``.
+    """
     from bikeopt.data.synthetic import default_settings, synthesize
     from bikeopt.errors import BikeoptInputError
 
@@ -64,6 +88,23 @@ def run_synth(args) -> int:
 
 
 def run_check(args) -> int:
+    """Validate a dataset and print its summary and every problem (``bikeopt data check``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt data check`` (``bikeopt data check --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0 when every run passed, 2 otherwise.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a missing or invalid manifest.
+    """
     from bikeopt.data.loader import check_dataset
     from bikeopt.data.summary import summary_text
 

@@ -8,6 +8,13 @@ from bikeopt.cli.common import speed_range
 
 
 def register(sub) -> None:
+    """Add the ``bikeopt eig`` subcommand and its options.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        Subcommands of the ``bikeopt`` parser (:func:`bikeopt.cli.main.build_parser`).
+    """
     p = sub.add_parser("eig", help="eigenvalues against speed; weave and capsize speeds",
                        description="Eigenvalues of the bicycle against forward speed (Fig. 3.3).")
     p.add_argument("--bicycle", required=True, choices=["benchmark", "steer-by-wire"],
@@ -22,6 +29,23 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Print the weave and capsize speeds and the stable range; optionally plot the root locus.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt eig`` (``bikeopt eig --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For ``--haptics off`` with the benchmark bicycle.
+    """
     from bikeopt.errors import BikeoptInputError
     from bikeopt.model import bicycle, eigen
 

@@ -4,6 +4,13 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
+    """Add the ``bikeopt figures`` subcommand and its options.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        Subcommands of the ``bikeopt`` parser (:func:`bikeopt.cli.main.build_parser`).
+    """
     p = sub.add_parser("figures", help="closed-loop figures (Figs. 3.15-3.17, 4.9)",
                        description="Write the closed-loop figures with the thesis's gains.")
     p.add_argument("topic", choices=["closedloop"])
@@ -12,6 +19,18 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Write the closed-loop figures with the thesis's gains into ``--out``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt figures`` (``bikeopt figures --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+    """
     from bikeopt.plots.thesis_figures import closedloop_figures
 
     for path in closedloop_figures(args.out):

@@ -13,6 +13,13 @@ from bikeopt.cli.fir import (
 
 
 def register(sub) -> None:
+    """Add the ``bikeopt haptics`` subcommand and its options.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        Subcommands of the ``bikeopt`` parser (:func:`bikeopt.cli.main.build_parser`).
+    """
     p = sub.add_parser("haptics", help="chapter 2: haptics on against off (PSC, VAF, delay, "
                                        "t-tests)",
                        description="Compare the haptics-on and haptics-off runs of a lateral "
@@ -28,6 +35,23 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Compare haptics on and off per speed; write the JSON, the Markdown report and figures.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt haptics`` (``bikeopt haptics --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a bad dataset, output folder or FIR setting.
+    """
     from bikeopt.io import atomic_write_text
     from bikeopt.nonparametric import report
     from bikeopt.nonparametric.haptics import analyse_haptics

@@ -35,6 +35,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``bikeopt`` parser with every subcommand of :data:`SUBCOMMANDS` registered.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Its usage errors are one line with exit status 2.
+    """
     parser = _Parser(prog="bikeopt", description="Identification of bicycle rider control.")
     parser.add_argument("--version", action="version", version=f"bikeopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
@@ -45,6 +52,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``bikeopt`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments without the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: the subcommand's, 2 after a :class:`~bikeopt.errors.BikeoptError` (printed
+        as ``bikeopt <cmd>: error: ...``), 0 when the output pipe was closed early.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -11,6 +11,13 @@ import json
 
 
 def register(sub) -> None:
+    """Add ``bikeopt sensors`` and its subcommands ``convert, calibrate, figures, synth``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        Subcommands of the ``bikeopt`` parser (:func:`bikeopt.cli.main.build_parser`).
+    """
     p = sub.add_parser("sensors", help="raw steer-by-wire logs to states (appendices A-C)",
                        description="Process the steer-by-wire bicycle's raw 1 kHz logs: IMU "
                        "calibration, roll and heading estimation, rider torque; see "
@@ -85,6 +92,23 @@ def _settings(args):
 
 
 def run_convert(args) -> int:
+    """Convert a raw folder into a dataset (``bikeopt sensors convert``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt sensors convert`` (``bikeopt sensors convert --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a bad raw folder, log or option.
+    """
     from bikeopt.sensors import pipeline
 
     settings = _settings(args)
@@ -110,6 +134,23 @@ def _calibration_dict(cal) -> dict:
 
 
 def run_calibrate(args) -> int:
+    """Print the calibration of a raw folder, as text or JSON (``bikeopt sensors calibrate``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt sensors calibrate`` (``bikeopt sensors calibrate --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a bad raw folder or calibration recording.
+    """
     from bikeopt.sensors import pipeline
     from bikeopt.sensors.rawdir import read_raw_manifest
 
@@ -135,6 +176,23 @@ def run_calibrate(args) -> int:
 
 
 def run_figures(args) -> int:
+    """Write Figs. B.1, B.3, B.4, C.2 and C.4 for one ride (``bikeopt sensors figures``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt sensors figures`` (``bikeopt sensors figures --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a bad raw folder, ride or option.
+    """
     from bikeopt.plots.sensors import raw_folder_figures
 
     for path in raw_folder_figures(args.raw_dir, args.out, args.run, _settings(args)):
@@ -143,6 +201,24 @@ def run_figures(args) -> int:
 
 
 def run_synth(args) -> int:
+    """Write a synthetic raw folder with known ground truth (``bikeopt sensors synth``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt sensors synth`` (``bikeopt sensors synth --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a non-lateral ``--from-dataset``, bad ``--rides``/``--duration``, or an existing
+        folder without ``--force``.
+    """
     from bikeopt.errors import BikeoptInputError
     from bikeopt.sensors import synthdir
     from bikeopt.sensors.synthetic import SensorModel

@@ -10,7 +10,23 @@ MODELS = ("zero-delay", "variable-delay", "vdrop", "dop", "cocontraction")
 
 
 def pulse(text: str) -> tuple[float, float, float]:
-    """``AMPLITUDE,DURATION,START`` (N or N m, s, s)."""
+    """``AMPLITUDE,DURATION,START`` (N or N m, s, s).
+
+    Parameters
+    ----------
+    text : str
+        The value of one ``--pulse`` option.
+
+    Returns
+    -------
+    amplitude, duration, start : float
+        Pulse height [N, or N m for the cocontraction model], length [s] and onset [s].
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        Unless three numbers with ``duration > 0`` and ``start >= 0``.
+    """
     try:
         amplitude, duration, start = float_list(text)
     except (ValueError, argparse.ArgumentTypeError):
@@ -22,6 +38,13 @@ def pulse(text: str) -> tuple[float, float, float]:
 
 
 def register(sub) -> None:
+    """Add the ``bikeopt simulate`` subcommand and its options.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        Subcommands of the ``bikeopt`` parser (:func:`bikeopt.cli.main.build_parser`).
+    """
     p = sub.add_parser(
         "simulate", help="simulate a rider model on the bicycle",
         description="Simulate the rider-bicycle loop from rest at dt = 5 ms and write a CSV. "
@@ -47,6 +70,24 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    """Simulate the rider-bicycle loop; write the signals as CSV and optionally plot them.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options of ``bikeopt simulate`` (``bikeopt simulate --help``).
+
+    Returns
+    -------
+    int
+        Exit status: 0.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a bad duration, the wrong number of gains, or ``--haptics off`` with the
+        cocontraction model.
+    """
     import numpy as np
 
     from bikeopt.errors import BikeoptInputError
