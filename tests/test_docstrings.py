@@ -13,7 +13,8 @@ regular expressions, and only these of its checks are required:
 
 A function without parameters needs no section. A class documents its constructor in the
 class docstring; a dataclass may do so in "Attributes" (the usual form for a record), which
-must list every constructor field and may also list its other fields and properties.
+must list every constructor field and may also list its other fields and properties (the
+``Name(field: type, ...)`` text a dataclass gets in place of a missing docstring does not count).
 
 Public means: a name without a leading underscore, defined in the module that is checked (not
 imported into it); methods and properties are those a class defines itself (not inherited).
@@ -88,26 +89,26 @@ def _is_function(obj) -> bool:
 
 
 def _public_objects(module: types.ModuleType):
-    """(qualified name, object, owner class or None) for what ``module`` defines publicly."""
+    """(qualified name, object) for what ``module`` defines publicly."""
     for name, obj in vars(module).items():
         if name.startswith("_") or getattr(obj, "__module__", None) != module.__name__:
             continue
         if inspect.isclass(obj):
             yield from _class_objects(name, obj)
         elif _is_function(obj):
-            yield name, obj, None
+            yield name, obj
 
 
 def _class_objects(qualname: str, cls: type):
-    yield qualname, cls, None
+    yield qualname, cls
     for name, attr in vars(cls).items():
         if name.startswith("_"):
             continue
         if isinstance(attr, (property, functools.cached_property)):
-            yield f"{qualname}.{name}", attr, cls
+            yield f"{qualname}.{name}", attr
         elif isinstance(attr, (staticmethod, classmethod)) or _is_function(attr):
             # getattr binds a classmethod, so its signature no longer shows ``cls``.
-            yield f"{qualname}.{name}", getattr(cls, name), cls
+            yield f"{qualname}.{name}", getattr(cls, name)
         elif inspect.isclass(attr) and attr.__qualname__ == f"{cls.__qualname__}.{name}":
             yield from _class_objects(f"{qualname}.{name}", attr)
 
@@ -120,6 +121,15 @@ def _record_fields(cls: type):
     others = {name for name, attr in vars(cls).items()
               if isinstance(attr, (property, functools.cached_property))}
     return {f.name for f in fields if f.init}, {f.name for f in fields} | others
+
+
+def _generated_doc(cls: type) -> bool:
+    # A dataclass without a docstring gets "Name(field: type, ...)" as its __doc__.
+    try:
+        text = cls.__name__ + str(inspect.signature(cls)).replace(" -> None", "")
+    except (TypeError, ValueError):
+        return False
+    return cls.__doc__ == text
 
 
 def _documented_names(doc: NumpyDocString, sections) -> set[str]:
@@ -139,6 +149,9 @@ def _problems(obj) -> list[str]:
         except Exception as exc:  # numpydoc refuses some malformed docstrings outright
             return [f"unreadable numpydoc docstring ({type(exc).__name__}: {exc})"]
     record = _record_fields(obj) if inspect.isclass(obj) else None
+    if record and _generated_doc(obj):
+        return ["GL08 The object does not have a docstring (only the signature dataclass "
+                "writes in its place)"]
     skip = {"PR01", "PR02"} if record else set()
     found = [f"{code} {message}" for code, message in errors
              if code in REQUIRED and code not in skip]
@@ -158,7 +171,7 @@ def _problems(obj) -> list[str]:
 def module_problems(module: types.ModuleType) -> list[str]:
     """Every docstring problem of the public objects ``module`` defines, one line each."""
     lines = []
-    for qualname, obj, _ in _public_objects(module):
+    for qualname, obj in _public_objects(module):
         lines += [f"{qualname}: {problem}" for problem in _problems(obj)]
     return lines
 
@@ -265,6 +278,11 @@ class _Bare:
     a: int | None = None
 
 
+@dataclasses.dataclass
+class _NoDoc:
+    b: float
+
+
 class _Plain:
     """Class whose constructor parameter is not documented."""
 
@@ -276,7 +294,7 @@ def _fake_module() -> types.ModuleType:
     module = types.ModuleType(__name__)
     imported = functools.partial(print)  # not defined here: never checked
     for obj in (_undocumented, _two_line_summary, _missing_and_unknown, _no_space, _good,
-                _Record, _Bare, _Plain, imported):
+                _Record, _Bare, _NoDoc, _Plain, imported):
         public = obj.__name__.lstrip("_") if hasattr(obj, "__name__") else "imported"
         setattr(module, public, obj)
     module.cached = functools.lru_cache(maxsize=None)(_undocumented)
@@ -300,6 +318,7 @@ def test_checker_finds_each_kind_of_mistake():
         ("Record", ["not fields or properties", "['y']"]),
         ("Record.scaled", ["PR01", "'factor'"]),
         ("Bare", ["fields not documented under Attributes", "['a']"]),
+        ("NoDoc", ["GL08"]),
         ("Plain", ["PR01", "'size'"]),
     ]
     text = "\n".join(found)
