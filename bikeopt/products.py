@@ -145,14 +145,14 @@ class Product:
 
 
 def folder_of(kind: str, key: str, root=None) -> Path:
-    """Where the product of ``kind`` with ``key`` lives below the cache (``root`` or
-    :func:`bikeopt.runtime.cache_root`).
+    """Where the product of ``kind`` with ``key`` lives below the cache.
 
     Parameters
     ----------
     kind : str
     key : str
     root : str or Path, optional
+        Cache folder (default :func:`bikeopt.runtime.cache_root`).
 
     Returns
     -------

@@ -32,7 +32,19 @@ SUMMARY, IRFS, NONPARAMETRIC = "fir.json", "irfs.npz", "nonparametric.npz"
 
 
 def strict_json(obj):
-    """``obj`` with NaN and infinities replaced by None, recursively (strict JSON)."""
+    """``obj`` with NaN and infinities replaced by None, recursively (strict JSON).
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists, tuples and scalars (NumPy scalars included).
+
+    Returns
+    -------
+    object
+        The same structure with dict keys as str, tuples as lists, NumPy numbers as Python
+        numbers and non-finite floats as None.
+    """
     if isinstance(obj, dict):
         return {str(k): strict_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -45,14 +57,41 @@ def strict_json(obj):
 
 
 def write_npz(path, arrays: dict) -> Path:
-    """``numpy.savez`` into ``path`` through a temporary file and ``os.replace``."""
+    """``numpy.savez`` into ``path`` through a temporary file and ``os.replace``.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; its folder is created.
+    arrays : dict of str -> array_like
+        Arrays by name (names may contain ``/``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())
 
 
 def write_json(path, obj) -> Path:
-    """Indented strict JSON, atomically."""
+    """Indented strict JSON, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file.
+    obj : object
+        JSON-serializable content; NaN and infinities are written as null
+        (:func:`strict_json`).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     import json
 
     return atomic_write_text(path, json.dumps(strict_json(obj), indent=1, allow_nan=False)
@@ -64,8 +103,11 @@ def provenance(dataset, settings, digest: str | None = None) -> dict:
 
     Parameters
     ----------
-    dataset : bikeopt.data.Dataset
+    dataset : Dataset
+        The dataset analysed (its path, kind, sample rate, number of runs and, when loaded
+        from a folder, the SHA-256 of its manifest and its content digest).
     settings : FirSettings
+        The FIR settings (:meth:`~bikeopt.nonparametric.identify.FirSettings.to_json`).
     digest : str, optional
         The dataset's content digest (:func:`bikeopt.data.identity.dataset_digest`);
         computed from its folder when not given.
@@ -94,16 +136,21 @@ def summary(firset, analysis, dataset, np_rate: float, digest: str | None = None
     Parameters
     ----------
     firset : FirSet
+        FIR models of every run (:func:`~bikeopt.nonparametric.identify.identify_runs`).
     analysis : RiderAnalysis
-    dataset : bikeopt.data.Dataset
+        Groups and median riders (:func:`~bikeopt.nonparametric.groups.analyse_riders`).
+    dataset : Dataset
+        The dataset analysed (for the provenance).
     np_rate : float
-        Rate of the stored non-parametric outputs [Hz].
+        Sample rate of ``nonparametric.npz`` [Hz], recorded in the summary.
     digest : str, optional
         The dataset's content digest.
 
     Returns
     -------
     dict
+        Provenance, VAF definitions, runs, exclusions, groups and the file names (module
+        docstring).
     """
     s = firset.settings
     runs = [{"run_id": r.run_id, "rider": r.rider, "speed": r.speed, "condition": r.condition,
@@ -137,7 +184,20 @@ def summary(firset, analysis, dataset, np_rate: float, digest: str | None = None
 
 
 def irf_arrays(firset, analysis) -> dict:
-    """The content of ``irfs.npz``."""
+    """The content of ``irfs.npz``.
+
+    Parameters
+    ----------
+    firset : FirSet
+        FIR models of every run.
+    analysis : RiderAnalysis
+        Groups with their mean, standard deviation and median-rider IRFs.
+
+    Returns
+    -------
+    dict of str -> ndarray
+        ``lags`` [s] and the IRFs keyed as in the module docstring.
+    """
     arrays = {"lags": firset.runs[0].lags}
     for r in firset.runs:
         for o in firset.settings.outputs:
@@ -155,7 +215,22 @@ def irf_arrays(firset, analysis) -> dict:
 
 
 def nonparametric_arrays(analysis, dataset, np_rate: float) -> dict:
-    """The content of ``nonparametric.npz``: outputs and ``w`` resampled to ``np_rate``."""
+    """The content of ``nonparametric.npz``: outputs and ``w`` resampled to ``np_rate``.
+
+    Parameters
+    ----------
+    analysis : RiderAnalysis
+        Its ``nonparametric`` outputs (run id -> output -> array at ``analysis.sample_rate``).
+    dataset : Dataset
+        The dataset analysed (for each run's ``w`` and time).
+    np_rate : float
+        Output sample rate [Hz].
+
+    Returns
+    -------
+    dict of str -> ndarray
+        ``sample_rate``, ``time`` [s] and ``<run_id>/<name>`` for ``w`` and each output.
+    """
     arrays = {"sample_rate": np.array(float(np_rate)), "time": np.empty(0)}
     fs = analysis.sample_rate
     by_id = {r.run_id: r for r in dataset.runs}
@@ -174,6 +249,7 @@ def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0,
     Parameters
     ----------
     out : str or Path
+        Output folder (created).
     firset, analysis, dataset
         From :func:`~bikeopt.nonparametric.identify.identify_runs` and
         :func:`~bikeopt.nonparametric.groups.analyse_riders` on ``dataset``.

@@ -42,12 +42,14 @@ def save(fig, path: str | os.PathLike) -> Path:
     Parameters
     ----------
     fig : matplotlib.figure.Figure
-    path : str or PathLike
-        The suffix gives the format (default PNG).
+        The figure; closed afterwards.
+    path : str or os.PathLike
+        Destination; its suffix gives the format (default PNG), at 120 dpi.
 
     Returns
     -------
     Path
+        ``path``.
     """
     path = Path(path)
     return atomic_write_bytes(path, render(fig, path.suffix.lstrip(".") or "png"))

@@ -18,16 +18,18 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0, measured=None):
     Parameters
     ----------
     run : FitRun
-        Disturbance and targets.
+        The run (:class:`bikeopt.estimation.cost.FitRun`): its perturbation ``w`` and its
+        ``targets`` (the fitted signals) by channel.
     out : ndarray, shape (N, n_outputs)
-        Simulated outputs.
+        Model outputs of the run, columns in the order of ``names``.
     names : sequence of str
-        Output names (columns of ``out``).
+        Output names of the closed loop; of them ``delta, phi, psi, T_delta`` are drawn.
     dt : float
-        Time step [s].
+        Sample interval [s].
     title : str
+        Figure title.
     seconds : float
-        Length shown [s].
+        Length drawn from the start of the run [s].
     measured : dict, optional
         Measured signals by channel, shape (N,), drawn in grey.
 
@@ -58,7 +60,21 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0, measured=None):
 
 
 def gains_vs_speed(results, title=""):
-    """Each gain against speed per condition, error bars one thesis standard deviation."""
+    """Each gain against speed per condition, error bars one thesis standard deviation.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits of one model (:class:`bikeopt.estimation.result.FitResult`); their
+        ``problem["condition"]`` and ``problem["speed"]`` place them, ``std_thesis`` gives
+        the error bars.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     by = defaultdict(list)
     for r in results:
         by[r.problem.condition].append(r)
@@ -87,7 +103,20 @@ def gains_vs_speed(results, title=""):
 
 
 def vaf_boxplot(results, channels=("delta", "phi")):
-    """VAF of the fits against speed (Fig. 4.7)."""
+    """VAF of the fits against speed (Fig. 4.7).
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits (:class:`bikeopt.estimation.result.FitResult`) with their ``vaf`` [%] per
+        channel; non-finite VAFs are left out.
+    channels : sequence of str
+        Channels, one panel each.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     speeds = sorted({r.problem.speed for r in results})
     fig, axes = plt.subplots(1, len(channels), figsize=(5 * len(channels), 3.5), squeeze=False)
     for ax, c in zip(axes.flat, channels, strict=True):
