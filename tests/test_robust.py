@@ -266,3 +266,27 @@ def test_bad_input_is_named(kwargs, field):
         hac_covariance(g, np.eye(3))
     with pytest.raises(BikeoptInputError, match="same p columns"):
         hac_covariance([g, g[:, :1]], np.eye(2))
+
+
+def test_scores_of_a_gray_box_cost_average_to_its_adjoint_gradient():
+    # Forward sensitivities (GrayBoxCost.jacobian) against the adjoint gradient, with the
+    # thesis's weights and scales and the effort term (eq. 3.12), over two runs.
+    from bikeopt.estimation.cost import LATERAL_COST, FitRun, GrayBoxCost
+    from bikeopt.loop.closedloop import ClosedLoop
+    from bikeopt.model import bicycle, riders
+
+    loop = ClosedLoop(bicycle.steer_by_wire("on"), 2.8, riders.zero_delay())
+    truth = np.array([-77.17, 2.26, -164.88, 32.75, -63.22, 3.51])
+    rng = np.random.default_rng(17)
+    runs = []
+    for k, n in enumerate((1200, 900)):
+        w = np.where((np.arange(n) % 400) < 40, 100.0, 0.0)
+        sim = loop.simulate(w, truth, remnant=2.0 * rng.normal(size=n))
+        runs.append(FitRun(f"r{k}", w, {c: sim[c].copy() for c in ("delta", "psi")}))
+    cost = GrayBoxCost(loop, runs, LATERAL_COST, loop.rider.free_gains)
+    x = truth * np.array([1.05, 0.9, 0.97, 1.1, 1.03, 0.95])
+    e, J = cost.jacobian(x)
+    scores = scores_from_stacked(e, J, [r.w.size for r in runs], len(LATERAL_COST))
+    grad = cost.gradient(x)
+    np.testing.assert_allclose(np.vstack(scores).mean(axis=0), grad, rtol=1e-7,
+                               atol=1e-9 * np.abs(grad).max())

@@ -253,7 +253,10 @@ def hac_covariance(scores, hessian, kernel: str = "qs", bandwidth="andrews",
         c0 = corr * Hi @ om0 @ Hi / n
         cov[idx], omega[idx] = 0.5 * (c + c.T), om
         inflation[free] = np.diag(c) / np.diag(c0)
-        n_eff = float(n * free.sum() / np.trace(np.linalg.solve(om0, om)))
+        try:
+            n_eff = float(n * free.sum() / np.trace(np.linalg.solve(om0, om)))
+        except np.linalg.LinAlgError:  # a score column identically zero
+            n_eff = float("nan")
     return HACCovariance(cov=cov, omega=omega, bandwidth=float(S), kernel=kernel, rule=rule,
                          n_samples=n, run_lengths=tuple(g.shape[0] for g in runs),
                          n_effective=n_eff, inflation=inflation, correction=corr,
