@@ -19,6 +19,10 @@ bandwidth) from ``GrayBoxCost.jacobian``'s scores. Reported per gain: observed s
 deviation of the estimates, each predicted one over it (mean over realizations) and the
 coverage of the 95 % intervals (for the sandwich also with its fixed-b critical value).
 
+Part 4 profiles every gain of one such fit (:func:`bikeopt.estimation.profile
+.profile_intervals`, calibrated to the sandwich with its fixed-b critical value) and prints
+each interval against the Wald one, with the time taken.
+
 Run: python benchmarks/bench_hac.py [--realizations 200] [--seconds 60] [--remnant 2.0]
 [--skip-timing] [--skip-ar1]
 """
@@ -34,6 +38,7 @@ from scipy.signal import lfilter
 from bikeopt.estimation.cost import CostTerm, FitRun, GrayBoxCost
 from bikeopt.estimation.longrun import long_run_covariance, select_bandwidth
 from bikeopt.estimation.multistart import bounds, run_start
+from bikeopt.estimation.profile import profile_intervals
 from bikeopt.estimation.robust import fixed_b_critical_value, hac_covariance, scores_from_stacked
 from bikeopt.estimation.uncertainty import covariances
 from bikeopt.loop.closedloop import ClosedLoop
@@ -150,6 +155,32 @@ def remnant_study(realizations, seconds, remnant_std, seed=1):
         print(row)
 
 
+def profile_study(seconds, remnant_std, seed=2):
+    loop = ClosedLoop(bicycle.steer_by_wire("on"), 2.8, riders.zero_delay())
+    terms = (CostTerm("delta", 1.0, 1.0), CostTerm("psi", 1.0, 1.0))
+    n = int(round(seconds / loop.dt))
+    w = pulls(n)
+    sim = loop.simulate(w, TRUTH, remnant=remnant_std * np.random.default_rng(seed).normal(
+        size=n))
+    cost = GrayBoxCost(loop, [FitRun("p", w, {c: sim[c].copy() for c in ("delta", "psi")})],
+                       terms, loop.rider.free_gains)
+    lower, upper = bounds(cost)
+    theta = np.array(run_start(cost, 0, TRUTH, lower, upper).x)
+    H = cost.hessian(theta)
+    e, J = cost.jacobian(theta)
+    hac = hac_covariance(scores_from_stacked(e, J, [n], 2), H, n_residuals=2 * n)
+    z = hac.critical_value(0.95, fixed_b=True)
+    t0 = time.perf_counter()
+    res = profile_intervals(cost, theta, lower, upper, hac.cov, z=z, hessian=H)
+    print(f"profiles of {len(res)} gains in {time.perf_counter() - t0:.1f} s (z = {z:.2f}, "
+          f"{sum(r.values.size for r in res)} points)")
+    for name, r in zip(cost.free, res, strict=True):
+        sd = np.sqrt(hac.cov[r.index, r.index])
+        print(f"{name:10s} {theta[r.index]:9.3f}  profile [{r.lower:9.3f}, {r.upper:9.3f}]  "
+              f"Wald [{theta[r.index] - z * sd:9.3f}, {theta[r.index] + z * sd:9.3f}]  "
+              f"bounds hit {r.lower_at_bound}/{r.upper_at_bound}  failures {len(r.failures)}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--realizations", type=int, default=200)
@@ -163,6 +194,7 @@ def main():
     if not args.skip_ar1:
         ar1_coverage()
     remnant_study(args.realizations, args.seconds, args.remnant)
+    profile_study(args.seconds, args.remnant)
 
 
 if __name__ == "__main__":

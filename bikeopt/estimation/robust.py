@@ -147,7 +147,8 @@ def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: fl
     level : float
         Two-sided coverage.
     n_draws : int
-        Simulated series (Monte Carlo error of the value about 0.01 at 10000).
+        Simulated series (at 10000 the value varies by about 0.02 between seeds for
+        ``b <= 0.3``, 0.05-0.1 at ``b = 1``; docs/uncertainty.md).
     seed : int
 
     Returns
