@@ -204,7 +204,7 @@ def andrews_alpha(scores) -> tuple[float, float]:
     return float(a1), float(a2)
 
 
-def select_bandwidth(scores, kernel_name: str = "bartlett", rule: str = "andrews") -> float:
+def select_bandwidth(scores, kernel_name: str = "qs", rule: str = "andrews") -> float:
     """Data-driven bandwidth ``S`` [samples] by Andrews (1991) or Newey & West (1994).
 
     Parameters
