@@ -271,9 +271,10 @@ def test_bad_input_is_named(kwargs, field):
 def test_scores_of_a_gray_box_cost_average_to_its_adjoint_gradient():
     # Forward sensitivities (GrayBoxCost.jacobian) against the adjoint gradient, with the
     # thesis's weights and scales and the effort term (eq. 3.12), over two runs.
-    from bikeopt.estimation.cost import LATERAL_COST, FitRun, GrayBoxCost
+    from bikeopt.estimation.cost import FitRun, GrayBoxCost
     from bikeopt.loop.closedloop import ClosedLoop
     from bikeopt.model import bicycle, riders
+    from bikeopt.thesis.conditions import LATERAL_COST
 
     loop = ClosedLoop(bicycle.steer_by_wire("on"), 2.8, riders.zero_delay())
     truth = np.array([-77.17, 2.26, -164.88, 32.75, -63.22, 3.51])

@@ -270,6 +270,35 @@ class GrayBoxCost:
             H += self.loop.cost_hessian(out, K, d_out, curv, adjoint=mu)
         return H[np.ix_(self._idx, self._idx)]
 
+    def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked weighted residuals ``r`` and their exact Jacobian, ``V_N = r'r / N``.
+
+        Rows run over runs, then terms, then samples (the layout
+        :func:`bikeopt.estimation.robust.scores_from_stacked` reads). The sensitivities come
+        from one loop run per free gain (:meth:`ClosedLoop.gain_sensitivities`).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains.
+
+        Returns
+        -------
+        r : ndarray, shape (n_terms * N,)
+            ``sqrt(weight) (yhat - y) / scale`` (effort terms: ``sqrt(weight) yhat / scale``).
+        J : ndarray, shape (n_terms * N, p)
+            ``dr / dtheta``.
+        """
+        K = self.full_gains(theta)
+        rs, Js = [], []
+        for i, out in enumerate(self._simulate(theta)):
+            sens = self.loop.gain_sensitivities(out, K, self._col)[:, :, self._idx]
+            for k, (t, e) in enumerate(zip(self.terms, self._residuals(i, out), strict=True)):
+                s = np.sqrt(t.weight)
+                rs.append(s * e)
+                Js.append(s * sens[:, k, :] / t.scale)
+        return np.concatenate(rs), np.vstack(Js)
+
     def outputs(self, theta) -> list[np.ndarray]:
         """Simulated outputs of every run at ``theta``, shape (N, n_outputs) each."""
         return self._simulate(theta)

@@ -41,7 +41,9 @@ from bikeopt.estimation.longrun import (
     RULES,
     as_runs,
     check_kernel,
+    kernel_weights,
     long_run_covariance,
+    max_lag_for,
     select_bandwidth,
 )
 
@@ -156,8 +158,6 @@ def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: fl
     float
     """
     from scipy.signal import fftconvolve
-
-    from bikeopt.estimation.longrun import kernel_weights, max_lag_for
 
     check_kernel(kernel)
     normal_critical_value(level)
