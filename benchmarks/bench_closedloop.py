@@ -62,7 +62,7 @@ def main():
         A, B, C, D = loop.matrices(gains)
         t_dlsim = best_of(lambda m=(A, B, C, D), U=U: sig.dlsim((*m, 0.005), U), repeat=2)
         full = loop
-        if loop.structure.form == "delay-free" and rider.predictor:
+        if loop.layout.form == "delay-free" and rider.predictor:
             twin = bike.with_changes(name="explicit copy")  # forces the general form
             full = ClosedLoop(bike, speed, rider.with_internal_model(twin))
             Af, Bf, Cf, Df = full.matrices(gains)
@@ -81,7 +81,7 @@ def main():
             return np.sum(e * e), loop.gradient(d, g, d_out, out=out)
 
         t_grad = best_of(cost_and_gradient, repeat=7)
-        print(f"{label:22s} {full.structure.n_state:6d} {t_sim * 1e3:8.2f} "
+        print(f"{label:22s} {full.layout.n_state:6d} {t_sim * 1e3:8.2f} "
               f"{t_dlsim / t_sim:10.0f} {t_full / t_sim:14.0f} {t_grad / t_sim:12.1f}")
 
 

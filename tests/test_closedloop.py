@@ -150,7 +150,7 @@ def test_delay_free_form_equals_general_form():
     copy = ON.with_changes(name="copy of the plant")
     exact = ClosedLoop(ON, 4.7, riders.vdrop())
     general = ClosedLoop(ON, 4.7, riders.vdrop(internal_model=copy))
-    assert exact.structure.form == "delay-free" and general.structure.form == "general"
+    assert exact.layout.form == "delay-free" and general.layout.form == "general"
     w = _pulse(800)
     a, b = exact.simulate(w, TABLE_3_4[4.7]), general.simulate(w, TABLE_3_4[4.7])
     for name in exact.output_names:

@@ -48,7 +48,7 @@ def test_screening_by_simulation_keeps_the_eigenvalue_decision(monkeypatch):
     # Large (haptics-off, delay-line) loops are screened by simulating the data before the
     # eigenvalue solve; the stable starts drawn must be exactly those of the eigenvalues alone.
     cost = own_output_cost("haptics-off", seconds=10.0)
-    assert cost.loop.structure.n_state > multistart.LARGE_LOOP
+    assert cost.loop.layout.n_state > multistart.LARGE_LOOP
     screened, rejected = multistart.draw_starts(cost, 2, seed=0)
     monkeypatch.setattr(multistart, "LARGE_LOOP", 10**9)
     plain, rejected_plain = multistart.draw_starts(cost, 2, seed=0)

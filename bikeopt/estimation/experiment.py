@@ -26,6 +26,7 @@ from typing import ClassVar
 import numpy as np
 
 from bikeopt.data.default import default_dataset_path
+from bikeopt.data.format import CONDITIONS, SUBSETS
 from bikeopt.data.identity import dataset_digest
 from bikeopt.data.loader import load_run
 from bikeopt.data.manifest import read_manifest
@@ -34,8 +35,6 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.cost import FitRun
 from bikeopt.nonparametric import FirResults, fir_results, nonparametric_output
 
-SUBSETS = ("train", "validation")
-DATA_CONDITIONS = ("haptics-on", "haptics-off")
 SPEED_MATCH = 0.05
 """Largest difference [m/s] between a run's nominal speed and the problem's speed."""
 
@@ -114,8 +113,8 @@ class Experiment:
         where = f"{type(self).__name__}"
         if self.subset not in SUBSETS:
             raise BikeoptInputError("subset", self.subset, f"one of {SUBSETS}", where)
-        if self.condition not in DATA_CONDITIONS:
-            raise BikeoptInputError("condition", self.condition, f"one of {DATA_CONDITIONS} "
+        if self.condition not in CONDITIONS:
+            raise BikeoptInputError("condition", self.condition, f"one of {CONDITIONS} "
                                     "(the condition of the recorded data)", where)
         if not isinstance(self.rider, str) or not self.rider:
             raise BikeoptInputError("rider", self.rider, "'median' or a rider name", where)

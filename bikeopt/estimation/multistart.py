@@ -75,7 +75,7 @@ def _stable(cost: GrayBoxCost, x) -> bool:
     already diverges in that simulation (57 of 58 at 2.8 m/s), so it is rejected without the
     eigenvalues. A finite cost does not prove stability: the spectral radius still decides.
     """
-    if cost.loop.structure.n_state > LARGE_LOOP and not np.isfinite(cost.value(x)):
+    if cost.loop.layout.n_state > LARGE_LOOP and not np.isfinite(cost.value(x)):
         return False
     return cost.loop.is_stable(cost.full_gains(x))
 

@@ -20,10 +20,12 @@ import casadi as ca
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError, require_positive
-from bikeopt.loop.derivatives import adjoint_runner, pairs, runner
+from bikeopt.loop.derivatives import DerivativeRoutes, pairs, runner
+from bikeopt.loop.layout import Layout
 from bikeopt.loop.predictor import disturbance_filter, segments
-from bikeopt.loop.stepmap import Structure, step_map
+from bikeopt.loop.stepmap import step_map
 from bikeopt.model.bicycle import BicycleModel
+from bikeopt.model.delays import CHANNEL_UNITS
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.plant import discrete_plant
 from bikeopt.model.riders import RiderModel
@@ -55,12 +57,12 @@ class Simulation:
 
 
 @functools.lru_cache(maxsize=32)
-def _columns(structure: Structure) -> ca.Function:
-    """The step map evaluated on many (z, u) columns at once, built once per structure."""
-    return step_map(structure).map(structure.n_state + structure.n_inputs)
+def _columns(layout: Layout) -> ca.Function:
+    """The step map evaluated on many (z, u) columns at once, built once per layout."""
+    return step_map(layout).map(layout.n_state + layout.n_inputs)
 
 
-class ClosedLoop:
+class ClosedLoop(DerivativeRoutes):
     """A rider model closing the loop around a bicycle at one speed.
 
     Parameters
@@ -92,13 +94,13 @@ class ClosedLoop:
         perfect = rider.internal_model is None or rider.internal_model == bicycle
         delay_free = rider.kind == "zero-delay" or (rider.predictor is not None and perfect)
         nch = len(rider.channels)
-        self.structure = Structure(
+        self.layout = Layout(
             form="delay-free" if delay_free else "general", n=self.plant.A.shape[0],
             n_channels=nch, steps=tuple(0 for _ in steps) if delay_free else steps,
             predictor=None if delay_free else rider.predictor, intrinsic=rider.intrinsic)
         self.steps = steps
         p = self.plant
-        params = [p.A.ravel("F"), p.B.ravel("F"), p.H]
+        blocks = {"A": p.A, "B": p.B, "H": p.H}
         self.disturbance_taps = None
         self._tap_spectra = {}
         if delay_free and rider.predictor:
@@ -107,11 +109,10 @@ class ClosedLoop:
         if not delay_free and rider.predictor:
             internal = (p if perfect else
                         discrete_plant(rider.internal_model, speed, self.neuromuscular, dt))
-            for seg in segments(internal.A, internal.B[:, 0], steps):
-                params += [seg.Phi.ravel("F"), seg.G.ravel("F")]
-            params += [internal.A[-2:, -2:].ravel("F"), internal.B[-2:, 0]]
-        self.P = np.concatenate(params)
-        assert self.P.size == self.structure.n_params
+            for k, seg in enumerate(segments(internal.A, internal.B[:, 0], steps)):
+                blocks[f"Phi{k}"], blocks[f"G{k}"] = seg.Phi, seg.G
+            blocks["A_nm"], blocks["B_nm"] = internal.A[-2:, -2:], internal.B[-2:, 0]
+        self.P = self.layout.pack(blocks)
 
     @property
     def output_names(self) -> tuple:
@@ -122,15 +123,14 @@ class ClosedLoop:
 
     @property
     def output_units(self) -> tuple:
-        from bikeopt.model.delays import CHANNEL_UNITS
-
+        """Units of :attr:`output_names`."""
         units = {**CHANNEL_UNITS, "a": "N m", "T_ref": "N m", "T_int": "N m"}
         units.update({f"s_{c}": u for c, u in CHANNEL_UNITS.items()})
         return tuple(units[n] for n in self.output_names)
 
     def step_function(self) -> ca.Function:
-        """The CasADi step map ``(z, u, K, P) -> (z_next, out)`` of this loop's structure."""
-        return step_map(self.structure)
+        """The CasADi step map ``(z, u, K, P) -> (z_next, out)`` of this loop's layout."""
+        return step_map(self.layout)
 
     def inputs(self, w, remnant=None) -> np.ndarray:
         """Per-step inputs of the step map, one row per step, shape (N, n_inputs)."""
@@ -144,10 +144,10 @@ class ClosedLoop:
         if r.shape != w.shape:
             raise BikeoptInputError("remnant", f"array of shape {r.shape}",
                                     f"the shape of w, {w.shape}")
-        U = np.zeros((w.size, self.structure.n_inputs))
+        U = np.zeros((w.size, self.layout.n_inputs))
         U[:, 0], U[:, 1] = w, r
         if self.disturbance_taps is not None:
-            U[:, self.structure.e_offset:] = self._disturbance_error(w).T
+            U[:, self.layout.e_offset:] = self._disturbance_error(w).T
         return U
 
     def _disturbance_error(self, w: np.ndarray) -> np.ndarray:
@@ -196,7 +196,7 @@ class ClosedLoop:
             Blocks of ``n_outputs`` columns: outputs, ``d out / d K_i`` for every gain, then
             ``d2 out / dK_i dK_j`` for ``i <= j`` (see :func:`bikeopt.loop.derivatives.pairs`).
         """
-        run = runner(self.structure, order)
+        run = runner(self.layout, order)
         _, out = run(np.zeros(run.nz), U, K, self.P)
         return out
 
@@ -224,149 +224,6 @@ class ClosedLoop:
             hess[:, :, i, j] = hess[:, :, j, i] = flat[:, c]
         return out, jac, hess
 
-    def gradient(self, w, gains, output_gradient, remnant=None, out=None, adjoint=None
-                 ) -> np.ndarray:
-        """Gradient with respect to every gain of a cost on the outputs, by the adjoint method.
-
-        One backward pass of the transposed loop, whatever the number of gains (about the cost
-        of one simulation).
-
-        Parameters
-        ----------
-        w : array_like, shape (N,)
-        gains : dict or sequence
-        output_gradient : ndarray, shape (N, n_outputs)
-            Derivative of the cost with respect to every output at every step (columns of
-            :attr:`output_names`).
-        remnant : array_like, shape (N,), optional
-        out : ndarray, shape (N, n_outputs), optional
-            The nominal outputs at ``gains`` if already simulated (saves a run).
-        adjoint : ndarray, optional
-            :meth:`injection_gradient` of ``output_gradient`` if already computed.
-
-        Returns
-        -------
-        ndarray, shape (n_gains,)
-        """
-        K = self.rider.gain_vector(gains)
-        if out is None:
-            out = self.run(self.inputs(w, remnant), K)
-        mu = self.injection_gradient(output_gradient, K) if adjoint is None else adjoint
-        sites, cols = zip(*self._gain_sites(), strict=True)
-        # Element-wise products, not BLAS dots: threaded BLAS stalls on strided columns.
-        return -np.einsum("ki,ki->i", out[:, list(cols)], mu[:, list(sites)])
-
-    def _gain_sites(self) -> list[tuple[int, int]]:
-        """Per gain: (injection input, output column of the signal it multiplies).
-
-        ``a = -K s + r``: reflexive gain ``i`` multiplies ``s_i`` where the remnant ``r``
-        enters; ``T_int = -(K_int_deltadot delta' + K_int_delta delta) + q``.
-        """
-        n_out, nch = len(self.output_names), self.structure.n_channels
-        sites = [(0, n_out - nch + i) for i in range(nch)]
-        if self.rider.intrinsic:
-            sites += [(1, 1), (1, 3)]
-        return sites
-
-    def injection_gradient(self, output_gradient, K) -> np.ndarray:
-        """Derivative of a cost with respect to the injections ``r_k`` (and ``q_k``).
-
-        One backward pass of the transposed loop (:func:`bikeopt.loop.derivatives.adjoint_runner`).
-
-        Returns
-        -------
-        ndarray, shape (N, 1 or 2)
-        """
-        back = adjoint_runner(self.structure)
-        _, mu = back(np.zeros(back.nz), np.ascontiguousarray(output_gradient[::-1]),
-                     np.asarray(K, dtype=float), self.P)
-        return mu[::-1]
-
-    def gain_sensitivities(self, out, K, columns=None) -> np.ndarray:
-        """``d out / d K_i`` for every gain, by running the loop once per gain.
-
-        Changing a gain by ``dK_i`` injects ``-dK_i m_i`` (``m_i`` the signal it multiplies in
-        the nominal run ``out``) where the remnant (or ``q``) enters, so each sensitivity is the
-        response of the same loop, from rest with ``w = 0``, to that injection.
-
-        Parameters
-        ----------
-        out : ndarray, shape (N, n_outputs)
-            Nominal outputs at ``K``.
-        K : ndarray, shape (n_gains,)
-        columns : sequence of int, optional
-            Output columns to keep (all by default).
-
-        Returns
-        -------
-        ndarray, shape (N, n_outputs or len(columns), n_gains)
-        """
-        return self._sensitivities(out, K, columns)[0].transpose(1, 2, 0)
-
-    def _sensitivities(self, out, K, *columns) -> list[np.ndarray]:
-        """:meth:`gain_sensitivities` stored gain-major, one contiguous array per column set.
-
-        Parameters
-        ----------
-        columns : sequence of int, or None for all
-            One or more sets of output columns.
-
-        Returns
-        -------
-        list of ndarray, shape (n_gains, N, len(set)) each
-        """
-        K = np.asarray(K, dtype=float)
-        N = out.shape[0]
-        keep = [slice(None) if c is None else list(c) for c in columns]
-        sites = self._gain_sites()
-        U = np.zeros((N, self.structure.n_inputs))
-        J = [np.empty((len(sites), N, out.shape[1] if c is None else len(c))) for c in columns]
-        for i, (site, col) in enumerate(sites):
-            U[:, 1 + site] = -out[:, col]
-            r = self.run(U, K)
-            for Jset, k in zip(J, keep, strict=True):
-                Jset[i] = r[:, k]
-            U[:, 1 + site] = 0.0
-        return J
-
-    def cost_hessian(self, out, K, output_gradient, output_curvature, adjoint=None
-                     ) -> np.ndarray:
-        """Exact Hessian of a cost ``C(out)`` whose curvature is diagonal in the outputs.
-
-        ``d2C/dK_i dK_j = sum_k J_i' diag(c_k) J_j + g_k' d2out/dK_i dK_j``; the second term
-        is ``-sum_k mu_site(i) dm_i/dK_j + mu_site(j) dm_j/dK_i`` with ``mu`` from one adjoint
-        pass: ``1 + n_gains`` loop runs in all.
-
-        Parameters
-        ----------
-        out : ndarray, shape (N, n_outputs)
-            Nominal outputs at ``K``.
-        output_gradient : ndarray, shape (N, n_outputs)
-            ``dC/dout``.
-        output_curvature : ndarray, shape (N, n_outputs)
-            ``d2C/dout2`` (diagonal).
-        adjoint : ndarray, optional
-            :meth:`injection_gradient` of ``output_gradient`` if already computed (the
-            gradient at the same gains needs the same pass).
-
-        Returns
-        -------
-        ndarray, shape (n_gains, n_gains)
-        """
-        sites = self._gain_sites()
-        sidx, cidx = (list(v) for v in zip(*sites, strict=True))
-        curved = [int(c) for c in np.flatnonzero(np.any(output_curvature != 0.0, axis=0))]
-        # Only the outputs the cost curves in and the fed-back signals enter the Hessian;
-        # products over every output took most of its time.
-        Jc, Jm = self._sensitivities(out, K, curved, cidx)  # (n_gains, N, len(set))
-        n = len(sites)
-        W = (Jc * output_curvature[None, :, curved]).reshape(n, -1)
-        H = np.einsum("ia,ja->ij", W, Jc.reshape(n, -1))
-        mu = self.injection_gradient(output_gradient, K) if adjoint is None else adjoint
-        # cross[i, j] = sum_k mu_site(i),k * d m_i / d K_j
-        cross = np.einsum("ki,jki->ij", mu[:, sidx], Jm)
-        return H - cross - cross.T
-
     def matrices(self, gains):
         """Dense closed-loop matrices of the step map at ``gains``.
 
@@ -379,10 +236,10 @@ class ClosedLoop:
             ``z_{k+1} = A_cl z_k + B_cl u_k``, ``out_k = C_cl z_k + D_cl u_k``.
         """
         K = self.rider.gain_vector(gains)
-        nz, nu = self.structure.n_state, self.structure.n_inputs
+        nz, nu = self.layout.n_state, self.layout.n_inputs
         # The map is linear in (z, u): its columns are its responses to unit vectors.
         seeds = np.eye(nz + nu)
-        zn, out = _columns(self.structure)(seeds[:nz], seeds[nz:], K, self.P)
+        zn, out = _columns(self.layout)(seeds[:nz], seeds[nz:], K, self.P)
         zn, out = np.asarray(zn), np.asarray(out)
         return zn[:, :nz], zn[:, nz:], out[:, :nz], out[:, nz:]
 

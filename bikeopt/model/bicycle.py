@@ -322,13 +322,13 @@ def steering_perturbation() -> BicycleModel:
                    c_s=1.0, has_heading=False, disturbance_unit="N m")
 
 
-CONDITIONS = ("haptics-on", "haptics-off", "steering")
+PLANTS = ("haptics-on", "haptics-off", "steering")
 """Experimental conditions with a plant of their own: the steer-by-wire bicycle under lateral
 perturbation with haptics on or off, and the chapter-4 steering perturbation."""
 
 
 def plant(condition: str) -> BicycleModel:
-    """The bicycle of an experimental condition (one of :data:`CONDITIONS`).
+    """The bicycle of an experimental condition (one of :data:`PLANTS`).
 
     Parameters
     ----------
@@ -342,7 +342,7 @@ def plant(condition: str) -> BicycleModel:
         return steering_perturbation()
     if condition in ("haptics-on", "haptics-off"):
         return steer_by_wire(condition.split("-")[1])
-    raise BikeoptInputError("condition", condition, f"one of {CONDITIONS}")
+    raise BikeoptInputError("condition", condition, f"one of {PLANTS}")
 
 
 def learned(condition: str) -> BicycleModel:

@@ -19,14 +19,14 @@ from bikeopt.estimation.experiment import NonparametricOutputs
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.model import bicycle
 from bikeopt.model.riders import RiderModel
-from bikeopt.thesis.published import lateral_gains, table_4_1
+from bikeopt.thesis.published import MODEL_CONDITIONS, lateral_gains, table_4_1
 
-MODEL_CONDITIONS = {
+DESCRIPTIONS = {
     "haptics-on": "haptics on, with T_delta feedback",
-    "no-torque-feedback": "haptics on, without T_delta feedback (K_Tdelta = 0)",
-    "haptics-off": "haptics off, with T_delta feedback (internal model haptics on)",
+    "no-torque-feedback": "haptics on, without T_delta feedback",
+    "haptics-off": "haptics off, with T_delta feedback",
 }
-"""Chapter 3's model conditions (thesis 3.2 step 5)."""
+"""Chapter 3's model conditions (thesis 3.2 step 5, :data:`MODEL_CONDITIONS`) in words."""
 
 LATERAL_COST = (fit_term("delta", 0.8, 0.4, "3.12"), fit_term("psi", 0.16, 0.4, "3.12"),
                 effort_term("T_delta", 0.04, 10.0, "3.12"))
@@ -60,7 +60,7 @@ def plant(condition: str):
     Parameters
     ----------
     condition : str
-        A key of :data:`MODEL_CONDITIONS`.
+        One of :data:`MODEL_CONDITIONS`.
 
     Returns
     -------
@@ -104,7 +104,7 @@ def lateral_problem(model: RiderModel, condition: str, speed: float, table: str 
     ----------
     model : RiderModel
     condition : str
-        A key of :data:`MODEL_CONDITIONS`.
+        One of :data:`MODEL_CONDITIONS`.
     speed : float
         [m/s].
     table : str, optional
@@ -121,7 +121,7 @@ def lateral_problem(model: RiderModel, condition: str, speed: float, table: str 
     fields = dict(name=f"{model.kind}/{condition}/{speed:g}", plant=plant(condition),
                   speed=speed, rider=rider(model, condition), cost=LATERAL_COST, data=data,
                   condition=condition, published=tuple(published.items()),
-                  description=f"{model.kind}, {MODEL_CONDITIONS[condition]}"
+                  description=f"{model.kind}, {DESCRIPTIONS[condition]}"
                               + (f" (thesis Table {table})" if table else ""))
     fields.update(changes)
     return IdentificationProblem(**fields)

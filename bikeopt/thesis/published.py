@@ -28,16 +28,17 @@ are, in order, ``K_phidot, K_deltadot, K_phi, K_delta, K_Tdelta, K_int_deltadot,
 from __future__ import annotations
 
 LATERAL_GAINS = ("K_phidot", "K_deltadot", "K_phi", "K_delta", "K_psi", "K_Tdelta")
-CONDITIONS = ("haptics-on", "no-torque-feedback", "haptics-off")
+MODEL_CONDITIONS = ("haptics-on", "no-torque-feedback", "haptics-off")
+"""The model conditions of chapter 3, in the column order of Tables 3.2-3.4."""
 VAF_CHANNELS = ("phi", "delta", "psi")
 
 
 def _lateral(printed: dict) -> dict:
     """Printed rows -> ``{condition: {speed: {"value": {gain: v}, "cv": {gain: cv},
     "vaf": {channel: v}}}}``."""
-    table = {c: {} for c in CONDITIONS}
+    table = {c: {} for c in MODEL_CONDITIONS}
     for speed, rows in printed.items():
-        for k, cond in enumerate(CONDITIONS):
+        for k, cond in enumerate(MODEL_CONDITIONS):
             table[cond][speed] = {
                 "value": {g: rows[g][2 * k] for g in LATERAL_GAINS},
                 "cv": {g: rows[g][2 * k + 1] for g in LATERAL_GAINS},
@@ -289,7 +290,7 @@ def lateral_gains(table: str, condition: str, speed: float) -> dict:
     ----------
     table : str
     condition : str
-        A key of :data:`CONDITIONS` (D.1 has only ``haptics-on``).
+        One of :data:`MODEL_CONDITIONS` (D.1 has only ``haptics-on``).
     speed : float
         2.8, 3.6, 4.7 or 5.7 [m/s].
 

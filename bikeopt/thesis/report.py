@@ -9,10 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from bikeopt.thesis import published as thesis
-
-CONDITION_TITLES = {"haptics-on": "haptics on, with T_delta feedback",
-                    "no-torque-feedback": "haptics on, without T_delta feedback",
-                    "haptics-off": "haptics off, with T_delta feedback"}
+from bikeopt.thesis.conditions import DESCRIPTIONS
 
 WHY = {
     "data": (
@@ -98,10 +95,10 @@ def lateral_section(part, table, rows, truths) -> list[str]:
     paired = defaultdict(list)
     for (_, r), truth in zip(rows, truths, strict=True):
         paired[r.problem.condition].append((r, truth))
-    for cond in thesis.CONDITIONS:
+    for cond in thesis.MODEL_CONDITIONS:
         ours = _by_speed(paired.get(cond, []))
         with_truth = cond == "haptics-on" and part.stem == "vdrop_lateral"
-        lines += [f"### {CONDITION_TITLES[cond]}", ""]
+        lines += [f"### {DESCRIPTIONS[cond]}", ""]
         lines += _gain_rows(table[cond], ours, with_truth)
         lines += _differences(table[cond], ours, with_truth)
     return lines
