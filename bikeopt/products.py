@@ -75,12 +75,18 @@ def product_key(kind: str, inputs: dict) -> str:
                                           "inputs": inputs})).hexdigest()
 
 
+MEMO_MIN_BYTES = 1 << 20
+"""Files at least this large have their hash remembered across processes [bytes]."""
+
+
 def file_sha256(path) -> str:
     """SHA-256 of a file's bytes.
 
-    Remembered within the process by the file's identity and change times (device, inode,
-    size, modification and status-change times in ns), so hashing the same unchanged file twice
-    costs a ``stat``; any write changes the status-change time, which a user cannot set back.
+    Remembered by the file's identity and change times (device, inode, size, modification
+    and status-change times in ns): within the process for every file, and across processes in
+    ``<cache>/products/hashes.json`` for large ones, so checking an unchanged 660 MB dataset
+    costs a ``stat`` per file. Any write to a file changes its status-change time, which a user
+    cannot set back, so an edited file is always hashed again.
 
     Parameters
     ----------
@@ -91,8 +97,16 @@ def file_sha256(path) -> str:
     str
     """
     st = os.stat(path)
-    return _hash_file(os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns,
-                      st.st_ctime_ns)
+    real = os.path.realpath(path)
+    identity = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    if st.st_size < MEMO_MIN_BYTES:
+        return _hash_file(real, *identity)
+    memo = _memo()
+    key = f"{real}|{'|'.join(map(str, identity))}"
+    if key not in memo:
+        memo[key] = _hash_file(real, *identity)
+        _MEMO_DIRTY.add(key)
+    return memo[key]
 
 
 @functools.lru_cache(maxsize=4096)
@@ -102,6 +116,41 @@ def _hash_file(path: str, *identity) -> str:
         for block in iter(lambda: fh.read(1 << 22), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+_MEMO: dict = {}
+_MEMO_DIRTY: set = set()
+
+
+def _memo_path() -> Path:
+    return cache_root() / "products" / "hashes.json"
+
+
+def _memo() -> dict:
+    path = _memo_path()
+    if not _MEMO.get(path):
+        try:
+            _MEMO[path] = dict(json.loads(path.read_text()))
+        except (OSError, ValueError, TypeError):
+            _MEMO[path] = {}
+    return _MEMO[path]
+
+
+def save_hash_memo() -> None:
+    """Write the hashes computed by this process into the cross-process memo (atomically)."""
+    path = _memo_path()
+    if not _MEMO_DIRTY or path not in _MEMO:
+        return
+    try:
+        on_disk = dict(json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError):
+        on_disk = {}
+    on_disk.update({k: _MEMO[path][k] for k in _MEMO_DIRTY if k in _MEMO[path]})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    tmp.write_text(json.dumps(on_disk))
+    os.replace(tmp, path)
+    _MEMO_DIRTY.clear()
 
 
 @dataclass(frozen=True)
@@ -235,6 +284,7 @@ def obtain(kind: str, inputs: dict, make, *, root=None, describe: str = "",
     folder = folder_of(kind, key, root)
     product, reason = verify(folder, kind, key)
     if product is not None:
+        save_hash_memo()
         return product
     if reason != "missing":
         print(f"bikeopt: {describe or kind} at {folder} does not verify ({reason}); "
@@ -253,6 +303,7 @@ def obtain(kind: str, inputs: dict, make, *, root=None, describe: str = "",
     finally:
         _discard(tmp)
     product, reason = verify(folder, kind, key)
+    save_hash_memo()
     if product is None:
         raise BikeoptInputError("cache", str(folder), f"a product that verifies after it was "
                                 f"built ({reason}; is the cache folder writable and not full?)")

@@ -47,19 +47,8 @@ import bikeopt
 # fnmatch (``*`` also crosses ``/``); test_exclusions_name_existing_modules fails on a stale
 # entry.
 EXCLUDED = [
-    "bikeopt/estimation/*",
-    "bikeopt/batch/*",
-    "bikeopt/thesis/*",
-    "bikeopt/cli/run.py",
-    "bikeopt/cli/compare.py",
-    "bikeopt/cli/reproduce.py",
-    "bikeopt/cli/fir.py",
-    "bikeopt/data/default.py",
-    "bikeopt/data/synthetic.py",
-    "bikeopt/data/recording.py",
-    "bikeopt/data/population.py",
-    "bikeopt/loop/*",
-    "bikeopt/io.py",
+    "bikeopt/data/synthetic.py",  # being split by a helper
+    "bikeopt/cli/fir.py",  # being edited by a helper
 ]
 
 REQUIRED = ("GL08", "SS01", "SS06", "PR01", "PR02", "PR10")

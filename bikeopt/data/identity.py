@@ -14,7 +14,7 @@ from pathlib import Path
 
 from bikeopt.data.manifest import MANIFEST, read_manifest
 from bikeopt.errors import BikeoptInputError
-from bikeopt.products import file_sha256
+from bikeopt.products import file_sha256, save_hash_memo
 
 
 def dataset_digest(path) -> str:
@@ -39,4 +39,5 @@ def dataset_digest(path) -> str:
             raise BikeoptInputError("file", entry.file, f"an existing run file ({file})",
                                     str(folder / MANIFEST))
         digest.update(f"\n{entry.run_id}\n{entry.file}\n{file_sha256(file)}".encode())
+    save_hash_memo()
     return digest.hexdigest()

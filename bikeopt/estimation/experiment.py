@@ -233,8 +233,10 @@ class Experiment:
                              and r["condition"] == self.condition})
             raise BikeoptInputError("speed", speed, f"a speed of rider {rider} in the "
                                     f"{self.condition} data: {speeds}")
-        usable = [r for r in chosen if not r["excluded"]] if self.source == "nonparametric" \
-            else chosen
+        # The FIR exclusion rule (2.3.5) keeps poorly fitted runs out of the mean and median
+        # rider; a rider fitted to its own IRFs (chapter 4) keeps its runs.
+        usable = ([r for r in chosen if not r["excluded"]]
+                  if self.source == "nonparametric" and self.rider == "median" else chosen)
         if not usable:
             raise BikeoptInputError("runs", [r["run_id"] for r in chosen], "at least one run "
                                     "that passed the FIR VAF threshold: "

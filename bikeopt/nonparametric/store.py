@@ -160,7 +160,7 @@ class FirResults:
 
 
 def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: float = NP_RATE,
-                *, cache=None, progress: bool = True, digest: str | None = None,
+                *, cache=None, progress: bool | None = None, digest: str | None = None,
                 log=None) -> FirResults:
     """FIR results of the dataset at ``dataset_path``, computed once into the cache.
 
@@ -174,8 +174,8 @@ def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: floa
         Rate of the stored non-parametric outputs [Hz].
     cache : str or Path, optional
         Cache folder (default :func:`bikeopt.runtime.cache_root`).
-    progress : bool
-        Progress bar while the FIR step runs.
+    progress : bool, optional
+        Progress bar while the FIR step runs; default: when stderr is a terminal.
     digest : str, optional
         The dataset's content digest, if already known.
     log : file, optional
@@ -193,7 +193,8 @@ def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: floa
         print(f"bikeopt: FIR identification of {dataset_path} (once; the results are kept in "
               "the cache)", file=log or sys.stderr)
         dataset = load_dataset(dataset_path)
-        firset = identify_runs(dataset, settings, progress=progress)
+        show = sys.stderr.isatty() if progress is None else progress
+        firset = identify_runs(dataset, settings, progress=show)
         write_results(folder, firset, analyse_riders(firset, dataset), dataset, np_rate,
                       digest=digest)
 
