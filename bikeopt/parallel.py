@@ -16,7 +16,8 @@ that every bikeopt worker needs:
 Workers never re-import the caller's main script: while a worker is being started the main
 module's file is hidden from :mod:`multiprocessing` (tasks are bikeopt functions, which need no
 ``__main__``), so ``default_dataset()`` at the top level of a script, or from stdin, works
-without an ``if __name__ == "__main__"`` guard.
+without an ``if __name__ == "__main__"`` guard. The price: a function defined in the main
+script cannot be a task (submit one from an importable module).
 """
 
 from __future__ import annotations

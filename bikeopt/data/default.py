@@ -17,11 +17,12 @@ import shutil
 import sys
 from pathlib import Path
 
-from bikeopt.data import resample as resampling
 from bikeopt.data.format import Dataset
 from bikeopt.data.identity import dataset_digest
 from bikeopt.data.loader import load_dataset
 from bikeopt.data.manifest import read_manifest
+from bikeopt.data.resample import rational_ratio, resample_run
+from bikeopt.data.resample import settings as resampler_settings
 from bikeopt.data.synthetic import (
     GENERATOR,
     GENERATOR_VERSION,
@@ -85,15 +86,15 @@ def resampled_product(path, sample_rate: float, *, cache=None) -> Product:
     """
     path = Path(path)
     manifest = read_manifest(path)
-    resampling.rational_ratio(manifest.sample_rate, sample_rate)  # bad rates fail before work
+    rational_ratio(manifest.sample_rate, sample_rate)  # bad rates fail before work
     inputs = {"source": dataset_digest(path), "sample_rate": float(sample_rate),
-              "resampler": resampling.settings()}
+              "resampler": resampler_settings()}
 
     def make(folder: Path) -> None:
         dataset = load_dataset(path)
         writer = DatasetWriter(folder, dataset.kind, sample_rate, "npy", overwrite=True)
         for run in dataset.runs:
-            writer.add(resampling.resample_run(run, sample_rate))
+            writer.add(resample_run(run, sample_rate))
         truth = dict(dataset.truth) if dataset.truth else None
         if truth is not None:
             if (path / TRUTH_DIR).is_dir():

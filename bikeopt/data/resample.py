@@ -27,8 +27,11 @@ PASS_FRACTION = 0.8
 ATTENUATION_DB = 80.0
 """Stop-band attenuation (and pass-band ripple 10^(-80/20) = 1e-4)."""
 
-VERSION = 1
+VERSION = 2
 """Bump whenever a change alters resampled values: resampled copies are keyed by it."""
+
+HELD = ("w",)
+"""Signals that are the model's zero-order-hold inputs: resampled as step means."""
 
 
 def settings() -> dict:
@@ -39,7 +42,7 @@ def settings() -> dict:
     dict
     """
     return {"version": VERSION, "pass_fraction": PASS_FRACTION,
-            "attenuation_db": ATTENUATION_DB}
+            "attenuation_db": ATTENUATION_DB, "held": list(HELD)}
 
 
 def rational_ratio(rate_in: float, rate_out: float) -> tuple[int, int]:
@@ -151,24 +154,66 @@ def resample_time(time: np.ndarray, rate_in: float, rate_out: float) -> np.ndarr
     return time[0] + np.arange(n_out) / rate_out
 
 
-def resample_columns(columns: dict, rate_in: float, rate_out: float) -> dict:
-    """Resample named signals of equal length with :func:`resample`.
+def step_mean(x, rate_in: float, rate_out: float) -> np.ndarray:
+    """The mean of a record over each output step: the zero-order-hold input it implies.
+
+    A discrete model with a zero-order hold over steps of ``1 / rate_out`` sees a constant
+    input over each step; the record's mean over the step ``[t_k, t_k + 1 / rate_out)`` is
+    that constant (exactly, for an input that was held; to first order, for one that was not).
+    A zero-phase low-pass instead gives the record's value *around* ``t_k``, half a step earlier
+    than the hold: for the 5 ms steps of the fits a 2 ms lag of the perturbation, which biased
+    every gain by 4-6 % (docs/estimators.md). With ``rate_out / rate_in = up / down`` each
+    input sample is held for ``up`` fine samples and ``down`` fine samples are averaged.
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        Samples at ``rate_in``, sample ``i`` at ``t0 + i / rate_in``.
+    rate_in, rate_out : float
+        [Hz].
+
+    Returns
+    -------
+    ndarray, shape (ceil(N * up / down),)
+        Sample ``k`` is the mean over ``[t0 + k / rate_out, t0 + (k + 1) / rate_out)`` (the
+        last, incomplete step: over the samples it has).
+    """
+    up, down = rational_ratio(rate_in, rate_out)
+    fine = np.repeat(np.asarray(x, dtype=float), up)
+    n_out = -(-fine.size // down)
+    padded = np.full(n_out * down, np.nan)
+    padded[: fine.size] = fine
+    return np.nanmean(padded.reshape(n_out, down), axis=1)
+
+
+def resample_columns(columns: dict, rate_in: float, rate_out: float, held=HELD) -> dict:
+    """Resample named signals of equal length: held inputs by step means, the rest filtered.
 
     Parameters
     ----------
     columns : dict of str -> array_like, shape (N,)
     rate_in, rate_out : float
         [Hz].
+    held : sequence of str
+        Names that are zero-order-hold inputs of the model (:func:`step_mean`); every other
+        signal is anti-alias filtered (:func:`resample`).
 
     Returns
     -------
     dict of str -> ndarray
         Same names, resampled.
     """
-    names = tuple(columns)
-    stacked = resample(np.vstack([np.asarray(columns[n], dtype=float) for n in names]),
-                       rate_in, rate_out, axis=1)
-    return dict(zip(names, stacked, strict=True))
+    filtered = [n for n in columns if n not in held]
+    out = {}
+    if filtered:
+        stacked = resample(np.vstack([np.asarray(columns[n], dtype=float) for n in filtered]),
+                           rate_in, rate_out, axis=1)
+        out.update(zip(filtered, stacked, strict=True))
+    for n in columns:
+        if n in held:
+            out[n] = (np.asarray(columns[n], dtype=float).copy() if rate_in == rate_out
+                      else step_mean(columns[n], rate_in, rate_out))
+    return {n: out[n] for n in columns}
 
 
 def resample_run(run, rate_out: float):

@@ -21,6 +21,7 @@ import numpy as np
 
 from bikeopt.data.identity import dataset_digest
 from bikeopt.data.loader import load_dataset
+from bikeopt.data.resample import settings as resampler_settings
 from bikeopt.errors import BikeoptInputError
 from bikeopt.nonparametric.groups import analyse_riders
 from bikeopt.nonparametric.identify import FirSettings, identify_runs
@@ -187,7 +188,8 @@ def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: floa
     """
     settings = settings or FirSettings()
     digest = digest or dataset_digest(dataset_path)
-    inputs = {"dataset": digest, "settings": settings.to_json(), "np_rate": float(np_rate)}
+    inputs = {"dataset": digest, "settings": settings.to_json(), "np_rate": float(np_rate),
+              "resampler": resampler_settings()}
 
     def make(folder: Path) -> None:
         print(f"bikeopt: FIR identification of {dataset_path} (once; the results are kept in "
