@@ -56,10 +56,24 @@ def _figure(draw, path: Path, log) -> list[Path]:
 
 
 def fit_lines(results) -> list[str]:
-    """One line per fit: cost, starts at the best cost, estimates."""
+    """Per fit: cost, estimator, starts at the best cost, then each gain with its interval.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+
+    Returns
+    -------
+    list of str
+    """
     lines = []
     for r in results:
-        est = ", ".join(f"{k}={v:.4g}" for k, v in r.estimates.items())
-        lines.append(f"  {r.problem.name}: V_N={r.cost:.4g}, {r.n_at_best}/{len(r.starts)} "
-                     f"starts at best; {est}")
+        lines.append(f"  {r.problem.name} ({r.estimator} estimator): V_N={r.cost:.4g}, "
+                     f"{r.n_at_best}/{len(r.starts)} starts at best; 95 % intervals: "
+                     f"{r.interval_method}")
+        for g, v in r.estimates.items():
+            lo, hi = r.interval_95.get(g, (float("nan"), float("nan")))
+            unit = r.units.get(g, "")
+            note = " (at a bound)" if g in r.at_bound else ""
+            lines.append(f"    {g:<12} {v:>10.4g}  [{lo:.4g}, {hi:.4g}] {unit}{note}")
     return lines

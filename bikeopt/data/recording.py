@@ -101,7 +101,27 @@ def recording_plant(kind: str, condition: str, speed: float,
                     neuromuscular: NeuromuscularParameters | None = None):
     """Continuous plant of the recording: ``(A, G, state_names)`` with ``G`` the input matrix
     of ``u = [a, (T_int,) w]``; the steering plant gets the kinematic heading appended."""
-    bike = plant_bicycle(kind, condition)
+    return record_plant(plant_bicycle(kind, condition), speed, neuromuscular)
+
+
+def record_plant(bike: bicycles.BicycleModel, speed: float,
+                 neuromuscular: NeuromuscularParameters | None = None):
+    """Continuous plant of a bicycle's recording (see :func:`recording_plant`).
+
+    Parameters
+    ----------
+    bike : BicycleModel
+    speed : float
+        [m/s].
+    neuromuscular : NeuromuscularParameters, optional
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    G : ndarray, shape (n, m)
+        Input matrix of ``u = [a, (T_int,) w]``.
+    state_names : tuple of str
+    """
     A, B, H, states, _ = continuous_plant(bike, speed, neuromuscular or schwab2013())
     G = np.column_stack([B, H])
     if bike.has_heading:
@@ -156,3 +176,37 @@ def fine_states(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, dt: 
         Phi, Gam = zoh(A, G, j * dt / up)
         out[:, j] = x @ Phi.T + u @ Gam.T
     return out.reshape(n_steps * up, n)
+
+
+def record(closed_loop: ClosedLoop, gains, w: np.ndarray, remnant: np.ndarray, up: int) -> dict:
+    """The noise-free record of a run at ``up`` samples per 5 ms step (steps 2-3 above).
+
+    Parameters
+    ----------
+    closed_loop : ClosedLoop
+        At ``dt = 5`` ms.
+    gains : dict or sequence
+    w, remnant : ndarray, shape (N,)
+        Disturbance and remnant per step (held).
+    up : int
+        Record samples per step (5 for 1 kHz).
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N * up,)
+        ``w`` and the six lateral channels (heading kinematic for the steering plant).
+    """
+    loop = Loop(closed_loop=closed_loop, gains=closed_loop.rider.gain_dict(
+        closed_loop.rider.gain_vector(gains)), spectral_radius=float("nan"))
+    x, out = run_loop(loop, np.asarray(w, dtype=float), np.asarray(remnant, dtype=float))
+    bike = closed_loop.bicycle
+    A, G, _ = record_plant(bike, closed_loop.speed, closed_loop.neuromuscular)
+    steering = not bike.has_heading
+    u = np.column_stack([out["a"], out["T_int"], w] if steering else [out["a"], w])
+    if steering:
+        x = np.column_stack([x, heading_on_grid(A, G, x, u, DT)])
+    fine = fine_states(A, G, x, u, DT, up)
+    torque = fine[:, 4] + np.repeat(out["T_int"], up) if steering else fine[:, 5]
+    return {"w": np.repeat(w, up), "phidot": fine[:, 0], "deltadot": fine[:, 1],
+            "phi": fine[:, 2], "delta": fine[:, 3], "psi": fine[:, -1 if steering else 4],
+            "T_delta": torque}

@@ -196,7 +196,7 @@ class Experiment:
         -------
         dict of str -> ndarray, shape (N,)
         """
-        run = _load(products, run_id)
+        run = recorded_run(products, run_id)
         if run.sample_rate != rate:
             run = resample_run(run, rate)
         return {c: np.asarray(run[c]) for c in ("w", *channels) if c in run.signals}
@@ -252,8 +252,19 @@ def _vafs(run: dict) -> str:
                      if v is not None)
 
 
-def _load(products: DataProducts, run_id: str):
-    """One run of the prepared dataset, read and validated on its own."""
+def recorded_run(products: DataProducts, run_id: str):
+    """One run of the prepared dataset, read and validated on its own.
+
+    Parameters
+    ----------
+    products : DataProducts
+    run_id : str
+
+    Returns
+    -------
+    Run
+        At the recording rate.
+    """
     folder = Path(products.path)
     manifest = read_manifest(folder)
     entry = next((e for e in manifest.runs if e.run_id == run_id), None)
@@ -280,7 +291,7 @@ class NonparametricOutputs(Experiment):
                                         "fit's rate)", str(fir.folder))
             data = outputs[run_id]
         else:
-            run = _load(products, run_id)
+            run = recorded_run(products, run_id)
             outs = nonparametric_output(fir.filtered_irfs(run_id), run["w"], run.sample_rate)
             data = resample_columns({"w": run["w"], **outs}, run.sample_rate, rate)
         return FitRun(run_id, np.asarray(data["w"]),

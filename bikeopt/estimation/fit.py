@@ -7,9 +7,13 @@ from dataclasses import asdict
 
 import numpy as np
 
-from bikeopt.estimation.cost import GrayBoxCost
+from bikeopt.estimation import intervals
+from bikeopt.estimation.correction import correct
+from bikeopt.estimation.cost import FitRun, GrayBoxCost
+from bikeopt.estimation.experiment import Experiment, MeasuredSignals, NonparametricOutputs
 from bikeopt.estimation.multistart import bounds, multistart
 from bikeopt.estimation.problem import IdentificationProblem
+from bikeopt.estimation.replay import Replay
 from bikeopt.estimation.result import FitResult, versions
 from bikeopt.estimation.settings import FitSettings
 from bikeopt.estimation.uncertainty import covariances
@@ -54,8 +58,9 @@ def vaf_energy(runs, outputs, names, channel) -> float:
 
 def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayBoxCost, records,
               rejected: int, data_info: dict, seconds: float,
-              provenance: dict | None = None) -> FitResult:
-    """Turn start records into a :class:`FitResult` (uncertainty at the best start).
+              provenance: dict | None = None, meat: GrayBoxCost | None = None,
+              replay: Replay | None = None) -> FitResult:
+    """Turn start records into a :class:`FitResult`: uncertainty and intervals at the best start.
 
     Parameters
     ----------
@@ -70,6 +75,10 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     seconds : float
         Wall time of the fit [s].
     provenance : dict, optional
+    meat : GrayBoxCost, optional
+        The same runs' measured signals, for the sandwich's scores (``settings.scores``).
+    replay : Replay, optional
+        The fit's pipeline, for a bias correction (``settings.correct``).
 
     Returns
     -------
@@ -88,25 +97,75 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
         return FitResult(estimates=nan, cost=float("nan"), cv_thesis=nan, cv_asymptotic=nan,
                          std_asymptotic=nan, std_thesis=nan, at_bound=(), n_at_best=0,
                          vaf={c: float("nan") for c in VAF_CHANNELS}, diagnostics=diagnostics,
-                         **base)
+                         interval_95={g: [float("nan")] * 2 for g in cost.free},
+                         interval_method=settings.interval, **base)
     best = min(ok, key=lambda r: r.cost)
     theta = np.array(best.x)
     n_at_best = sum(abs(r.cost - best.cost) <= settings.tolerance * abs(best.cost) + COST_ATOL
                     for r in ok)
     lower, upper = bounds(cost)
     n_terms = sum(1 for t in cost.terms if t.weight > 0)
-    unc = covariances(cost.free, theta, cost.value(theta), cost.hessian(theta),
-                      n_terms * cost.n_samples, lower, upper)
+    m = n_terms * cost.n_samples
+    H = cost.hessian(theta)
+    unc = covariances(cost.free, theta, cost.value(theta), H, m, lower, upper)
+    bound = np.array([g in unc.at_bound for g in cost.free])
+    use_meat = meat is not None and settings.scores != "fit"
+    methods = {"sandwich": intervals.sandwich(cost, theta, H, lower, upper, bound, m,
+                                              meat=meat if use_meat else None,
+                                              profile=settings.profile),
+               "white": intervals.classical(unc, theta, "white"),
+               "thesis": intervals.classical(unc, theta, "thesis")}
+    chosen = methods[settings.interval]
+    fix = None
+    if replay is not None:
+        fix = correct(replay, theta, methods["sandwich"].cov, lower, upper)
+        if settings.interval == "sandwich":
+            chosen = intervals.corrected(methods["sandwich"], fix, lower, upper)
+        methods["sandwich-corrected"] = intervals.corrected(methods["sandwich"], fix, lower,
+                                                            upper)
+        diagnostics["bias_correction"] = fix.to_dict()
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
     vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}
-    diagnostics.update(hessian_condition=unc.hessian_condition,
-                       n_residuals=n_terms * cost.n_samples)
+    diagnostics.update(hessian_condition=unc.hessian_condition, n_residuals=m)
     return FitResult(
         estimates=dict(zip(cost.free, map(float, theta), strict=True)), cost=float(best.cost),
         cv_thesis=unc.cv_thesis, cv_asymptotic=unc.cv_asymptotic,
         std_asymptotic=unc.std_asymptotic, std_thesis=unc.std_thesis, at_bound=unc.at_bound,
-        vaf=vaf, n_at_best=int(n_at_best), diagnostics=diagnostics, **base)
+        vaf=vaf, n_at_best=int(n_at_best), diagnostics=diagnostics,
+        interval_95=chosen.pairs(), interval_method=chosen.method,
+        uncertainty={k: v.to_dict() for k, v in methods.items()},
+        estimate_corrected=(None if fix is None else
+                            dict(zip(cost.free, map(float, fix.estimate), strict=True))),
+        **base)
+
+
+def measured_meat(problem: IdentificationProblem, cost: GrayBoxCost, products):
+    """The cost on the same runs' measured signals, for a non-parametric fit's sandwich.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+    cost : GrayBoxCost
+    products : DataProducts or None
+
+    Returns
+    -------
+    GrayBoxCost or None
+        None when the data are not non-parametric outputs of a dataset.
+    """
+    data = problem.data
+    if not isinstance(data, NonparametricOutputs) or products is None:
+        return None
+    fields = {k: getattr(data, k) for k in ("dataset", "subset", "condition", "rider", "fir")}
+    channels = sorted({t.channel for t in cost.terms if t.kind == "fit"})
+    runs = [FitRun(r.run_id, r.w, {c: measured[c] for c in channels}) for r in cost.runs
+            for measured in [MeasuredSignals(**fields).measured(r.run_id, channels, products,
+                                                                1.0 / problem.dt)]]
+    for run, mine in zip(runs, cost.runs, strict=True):
+        if run.w.size != mine.w.size:
+            return None
+    return GrayBoxCost(cost.loop, runs, cost.terms, cost.free)
 
 
 def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, progress=None,
@@ -134,6 +193,8 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
     """
     settings = settings or FitSettings()
     t0 = time.perf_counter()
+    if products is None and isinstance(problem.data, Experiment):
+        products = problem.data.prepare()
     if cost is None:
         cost, info = problem.build(products)
     else:
@@ -141,5 +202,11 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
     records, rejected = multistart(cost, settings.starts, settings.seed,
                                    ipopt_options=dict(settings.ipopt) or None,
                                    progress=progress, max_rounds=settings.max_rounds)
+    meat = measured_meat(problem, cost, products) if settings.scores != "fit" else None
+    replay = None
+    if isinstance(problem.data, Experiment) and (
+            settings.correct == "on" or (settings.correct == "auto"
+                                         and isinstance(problem.data, NonparametricOutputs))):
+        replay = Replay.of(problem, cost, products)
     return summarize(problem, settings, cost, records, rejected, info,
-                     time.perf_counter() - t0, provenance)
+                     time.perf_counter() - t0, provenance, meat, replay)

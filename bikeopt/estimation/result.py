@@ -85,6 +85,15 @@ class FitResult:
         Starts within the tolerance of the best cost.
     rejected_starts : int
         Candidate starts set aside because their loop was unstable.
+    interval_95 : dict
+        Gain -> ``[lower, upper]``: the 95 % interval of :attr:`interval_method`.
+    interval_method : str
+        How :attr:`interval_95` was formed (``sandwich``: the HAC sandwich with fixed-b
+        critical values, profile intervals at bounds; :mod:`bikeopt.estimation.intervals`).
+    uncertainty : dict
+        Every method's intervals, standard deviations, correlation matrix and details.
+    estimate_corrected : dict or None
+        Bias-corrected estimates where a correction applies (the thesis estimator), by gain.
     diagnostics : dict
         Cost evaluations, wall time, Hessian condition, data provenance.
     provenance : dict
@@ -107,6 +116,10 @@ class FitResult:
     n_converged: int
     n_at_best: int
     rejected_starts: int
+    interval_95: dict = field(default_factory=dict)
+    interval_method: str = ""
+    uncertainty: dict = field(default_factory=dict)
+    estimate_corrected: dict | None = None
     diagnostics: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
 
@@ -159,6 +172,8 @@ class FitResult:
             data[key] = {k: (float("nan") if v is None else v) for k, v in data[key].items()}
         data["problem"] = IdentificationProblem.from_dict(data["problem"])
         data["settings"] = FitSettings.from_dict(data["settings"])
+        data["interval_95"] = {k: [float("nan") if v is None else v for v in pair]
+                               for k, pair in data.get("interval_95", {}).items()}
         data["at_bound"] = tuple(data["at_bound"])
         data["starts"] = tuple(data["starts"])
         data["cost"] = float("nan") if data["cost"] is None else data["cost"]

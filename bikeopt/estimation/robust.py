@@ -31,10 +31,12 @@ A parameter at a bound is left out (its score need not vanish), as in
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+from scipy.signal import fftconvolve
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.longrun import (
@@ -100,7 +102,9 @@ class HACCovariance:
         for this kernel, bandwidth and these run lengths.
         """
         if fixed_b:
-            return fixed_b_critical_value(self.run_lengths, self.kernel, self.bandwidth, level)
+            # Seeded and smooth in the bandwidth: a whole number of samples is close enough,
+            # and the simulation (about 0.5 s) is then done once per run layout.
+            return _fixed_b(self.run_lengths, self.kernel, float(round(self.bandwidth)), level)
         return normal_critical_value(level)
 
     def interval(self, theta, level: float = 0.95, fixed_b: bool = False
@@ -121,6 +125,11 @@ def normal_critical_value(level: float) -> float:
 
 FIXED_B_GRID = 1000
 """Samples of the simulated series in :func:`fixed_b_critical_value` (runs scaled to it)."""
+
+
+@functools.lru_cache(maxsize=256)
+def _fixed_b(run_lengths: tuple, kernel: str, bandwidth: float, level: float) -> float:
+    return fixed_b_critical_value(run_lengths, kernel, bandwidth, level)
 
 
 def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: float = 0.95,
@@ -157,8 +166,6 @@ def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: fl
     -------
     float
     """
-    from scipy.signal import fftconvolve
-
     check_kernel(kernel)
     normal_critical_value(level)
     lengths = np.asarray([int(k) for k in run_lengths])

@@ -36,6 +36,19 @@ class FitSettings:
         e.g. ``(("ipopt.max_iter", 500),)``.
     max_rounds : int
         Latin-hypercube rounds tried when looking for stable starts.
+    interval : {"sandwich", "white", "thesis"}
+        The method of each result's ``interval_95`` (all three are reported;
+        :mod:`bikeopt.estimation.intervals`).
+    scores : {"auto", "fit", "measured"}
+        Residuals of the sandwich's scores: ``fit`` the fitted targets', ``measured`` the
+        measured signals' of the same runs, ``auto`` measured for non-parametric targets that
+        have them, else the fit's.
+    profile : bool
+        Profile the gains at or near a bound for their interval.
+    correct : {"auto", "on", "off"}
+        Bias correction by indirect inference (:mod:`bikeopt.estimation.correction`):
+        ``auto`` for estimators on non-parametric outputs (the effort term and the FIR step
+        bias them), ``on`` for every fit on a dataset, ``off`` never.
     """
 
     starts: int = 16
@@ -43,6 +56,10 @@ class FitSettings:
     tolerance: float = 1e-6
     ipopt: tuple = ()
     max_rounds: int = 200
+    interval: str = "sandwich"
+    scores: str = "auto"
+    profile: bool = True
+    correct: str = "auto"
 
     def __post_init__(self):
         where = "fit settings"
@@ -53,6 +70,13 @@ class FitSettings:
                 and self.tolerance > 0):
             raise BikeoptInputError("tolerance", self.tolerance, "a relative tolerance > 0",
                                     where)
+        for name, value, allowed in (("interval", self.interval, ("sandwich", "white", "thesis")),
+                                     ("scores", self.scores, ("auto", "fit", "measured")),
+                                     ("correct", self.correct, ("auto", "on", "off"))):
+            if value not in allowed:
+                raise BikeoptInputError(name, value, f"one of {allowed}", where)
+        if not isinstance(self.profile, bool):
+            raise BikeoptInputError("profile", self.profile, "True or False", where)
         try:
             pairs = tuple((str(k), v) for k, v in dict(self.ipopt).items())
         except (TypeError, ValueError):

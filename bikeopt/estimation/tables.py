@@ -15,7 +15,7 @@ def _fmt(v, scale=1.0, digits=2):
 
 
 def gain_table(results) -> tuple[list[str], list[list[str]]]:
-    """Rows ``speed, gain`` (then VAFs) and columns ``value, CV (1e-4)`` per condition.
+    """Rows ``speed, gain`` (then VAFs); per condition its value, 95 % interval and CV (1e-4).
 
     Parameters
     ----------
@@ -34,7 +34,7 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
                 gains.append(g)
     header = ["speed [m/s]", "row"]
     for c in conditions:
-        header += [f"{c} value", f"{c} CV (1e-4)"]
+        header += [f"{c} value", f"{c} 95 % lower", f"{c} 95 % upper", f"{c} CV (1e-4)"]
     rows = []
     for speed in sorted(by):
         for g in gains:
@@ -42,15 +42,17 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
             for c in conditions:
                 r = by[speed].get(c)
                 if r is None or g not in r.estimates:
-                    row += ["-", "-"]
+                    row += ["-", "-", "-", "-"]
                 else:
-                    row += [_fmt(r.estimates[g]), _fmt(r.cv_thesis.get(g), 1e4)]
+                    lo, hi = r.interval_95.get(g, (None, None))
+                    row += [_fmt(r.estimates[g]), _fmt(lo), _fmt(hi),
+                            _fmt(r.cv_thesis.get(g), 1e4)]
             rows.append(row)
         for ch in ("phi", "delta", "psi"):
             row = [f"{speed:g}", f"VAF_{ch} [%]"]
             for c in conditions:
                 r = by[speed].get(c)
-                row += [_fmt(r.vaf.get(ch)) if r else "-", ""]
+                row += [_fmt(r.vaf.get(ch)) if r else "-", "", "", ""]
             rows.append(row)
     return header, rows
 
@@ -74,8 +76,10 @@ def write_tables(results, stem) -> list:
     conditions = {r.problem.condition: r.problem.description for r in results}
     legend = "; ".join(f"{k}: {v}" for k, v in conditions.items() if k)
     estimators = sorted({r.estimator for r in results})
-    md = [f"Estimator: {', '.join(estimators)}. Conditions: {legend}. CV by eq. 3.14-3.16 in "
-          "units of 1e-4; VAF energy form (eq. 3.13) against the fitted data.", "",
+    methods = ", ".join(sorted({r.interval_method for r in results}))
+    md = [f"Estimator: {', '.join(estimators)}. Conditions: {legend}. 95 % intervals: "
+          f"{methods} (docs/uncertainty.md). CV by eq. 3.14-3.16 in units of 1e-4 (the thesis's "
+          "form, for comparison). VAF energy form (eq. 3.13) against the fitted data.", "",
           "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(r) + " |" for r in rows]
     return [atomic_write_text(f"{stem}.csv", csv), atomic_write_text(f"{stem}.md",

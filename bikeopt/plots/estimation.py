@@ -60,16 +60,15 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0, measured=None):
 
 
 def gains_vs_speed(results, title=""):
-    """Each gain against speed per condition, error bars one thesis standard deviation.
+    """Each gain against speed per condition, with its 95 % interval as the error bar.
 
     Parameters
     ----------
     results : sequence of FitResult
-        Fits of one model (:class:`bikeopt.estimation.result.FitResult`); their
-        ``problem["condition"]`` and ``problem["speed"]`` place them, ``std_thesis`` gives
-        the error bars.
+        Fits of one model (:class:`bikeopt.estimation.result.FitResult`); their problem's
+        ``condition`` and ``speed`` place them, ``interval_95`` gives the error bars.
     title : str
-        Figure title.
+        Figure title (the estimator and interval method are added).
 
     Returns
     -------
@@ -87,17 +86,21 @@ def gains_vs_speed(results, title=""):
             rs = sorted((r for r in rs if g in r.estimates), key=lambda r: r.problem.speed)
             if not rs:
                 continue
-            v = [r.problem.speed for r in rs]
-            ax.errorbar(v, [r.estimates[g] for r in rs],
-                        yerr=[np.nan_to_num(r.std_thesis.get(g, np.nan)) for r in rs],
-                        marker="o", capsize=3, label=cond)
+            value = np.array([r.estimates[g] for r in rs])
+            lo = np.array([r.interval_95.get(g, [np.nan, np.nan])[0] for r in rs])
+            hi = np.array([r.interval_95.get(g, [np.nan, np.nan])[1] for r in rs])
+            ax.errorbar([r.problem.speed for r in rs], value,
+                        yerr=np.nan_to_num([value - lo, hi - value]), marker="o", capsize=3,
+                        label=cond)
         ax.set_title(g, fontsize=9)
         ax.set_xlabel("speed [m/s]", fontsize=8)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(gains):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
+    methods = sorted({f"{r.estimator} estimator, {r.interval_method} 95 % intervals"
+                      for r in results})
+    fig.suptitle(f"{title}\n{'; '.join(methods)}".strip(), fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -1,0 +1,222 @@
+"""Confidence intervals of gray-box estimates, one contract for every method (issue 13).
+
+Every fit reports ``interval_95`` (gain -> ``[lower, upper]``), the ``interval_method`` that
+made it and the standard deviations behind it. Methods:
+
+``sandwich`` (the default)
+    The HAC sandwich ``H^-1 (Omega / N) H^-1`` from the exact Hessian and the long-run
+    covariance of the per-sample scores (quadratic-spectral kernel, Andrews' bandwidth,
+    :mod:`bikeopt.estimation.robust`), with the fixed-b critical value of Kiefer & Vogelsang
+    (2005) instead of 1.96: the closed loop's residuals are coloured over seconds, so a 60 s
+    run holds only a few hundred effectively independent samples and the HAC estimate itself
+    is uncertain. A gain at a bound, or whose Wald interval would cross one, gets its profile
+    interval instead (:mod:`bikeopt.estimation.profile`), calibrated to the same variance and
+    critical value, one-sided at the bound. For an estimator fitted to non-parametric outputs
+    the scores use the *measured* signals' residuals where the data has them (``meat``): the
+    FIR projection makes the non-parametric residuals correlated over the whole run, while to
+    first order the estimate's error is the same score (docs/uncertainty.md).
+``white``
+    The white-noise asymptotic covariance ``2 V_N / (m - p) H^-1`` with 1.96: independent
+    residuals, which a closed loop driven by remnant does not have (reported for comparison).
+``thesis``
+    Eq. 3.14's ``V_N H^-1`` with 1.96: the form of the thesis's CVs (for comparison only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.profile import profile_interval
+from bikeopt.estimation.robust import hac_covariance, normal_critical_value, scores_from_stacked
+from bikeopt.estimation.uncertainty import Uncertainty
+
+METHODS = ("sandwich", "white", "thesis")
+"""Interval methods computed with every fit (the bootstrap is a separate run)."""
+
+DEFAULT_METHOD = "sandwich"
+LEVEL = 0.95
+
+
+@dataclass(frozen=True)
+class Intervals:
+    """Intervals of every free gain by one method.
+
+    Attributes
+    ----------
+    method : str
+        A name of :data:`METHODS`.
+    level : float
+        Coverage the intervals aim at (0.95).
+    lower, upper : dict
+        Gain -> bound of its interval [gain units]; NaN where none could be formed.
+    std : dict
+        Gain -> standard deviation of the method's covariance (NaN at a bound).
+    critical_value : float
+        The multiple of ``std`` of the Wald intervals.
+    profiled : tuple of str
+        Gains whose interval is a profile interval (at or near a bound).
+    details : dict
+        How the covariance was formed (bandwidth, kernel, effective samples, ...).
+    correlation : ndarray, shape (p, p)
+        Correlation matrix of the free gains (NaN rows for gains at a bound).
+    cov : ndarray, shape (p, p)
+        The covariance behind :attr:`std` [gain units squared].
+    """
+
+    method: str
+    level: float
+    lower: dict
+    upper: dict
+    std: dict
+    critical_value: float
+    profiled: tuple = ()
+    details: dict = field(default_factory=dict)
+    correlation: np.ndarray = field(default=None, repr=False)
+    cov: np.ndarray = field(default=None, repr=False)
+
+    def pairs(self) -> dict:
+        """Gain -> ``[lower, upper]`` (the ``interval_95`` of a result)."""
+        return {g: [float(self.lower[g]), float(self.upper[g])] for g in self.lower}
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (the correlation as a nested dict by gain names)."""
+        names = list(self.std)
+        corr = None if self.correlation is None else {
+            a: {b: float(self.correlation[i, j]) for j, b in enumerate(names)}
+            for i, a in enumerate(names)}
+        return {"method": self.method, "level": self.level, "interval": self.pairs(),
+                "std": dict(self.std), "critical_value": self.critical_value,
+                "profiled": list(self.profiled), "details": dict(self.details),
+                "correlation": corr}
+
+
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    d = np.sqrt(np.diag(cov))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return cov / np.outer(d, d)
+
+
+def _wald(names, theta, cov, z, method, level, details) -> Intervals:
+    std = np.sqrt(np.diag(cov))
+    return Intervals(method=method, level=level,
+                     lower=dict(zip(names, map(float, theta - z * std), strict=True)),
+                     upper=dict(zip(names, map(float, theta + z * std), strict=True)),
+                     std=dict(zip(names, map(float, std), strict=True)), critical_value=z,
+                     details=details, correlation=_correlation(cov), cov=np.asarray(cov))
+
+
+def sandwich(cost, theta, hessian, lower, upper, at_bound, n_residuals: int, level=LEVEL,
+             meat=None, profile: bool = True) -> Intervals:
+    """The default intervals (module docstring).
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The fitted cost at its optimum ``theta``.
+    theta : ndarray, shape (p,)
+        The estimate.
+    hessian : ndarray, shape (p, p)
+        Exact Hessian of ``V_N`` at ``theta``.
+    lower, upper : ndarray, shape (p,)
+        Bounds of the free gains.
+    at_bound : ndarray of bool, shape (p,)
+    n_residuals : int
+        Weighted residuals ``m`` (the small-sample factor ``m / (m - p)``).
+    level : float
+    meat : GrayBoxCost, optional
+        A cost on the same runs whose residuals give the scores (the measured signals for a
+        non-parametric fit); default ``cost`` itself.
+    profile : bool
+        Profile the gains at or near a bound (otherwise their interval is NaN at the bound).
+
+    Returns
+    -------
+    Intervals
+    """
+    names = list(cost.free)
+    source = meat or cost
+    e, J = source.jacobian(theta)
+    scores = scores_from_stacked(e, J, [r.w.size for r in source.runs], len(source.terms))
+    hac = hac_covariance(scores, hessian, n_residuals=n_residuals, at_bound=at_bound)
+    z = hac.critical_value(level, fixed_b=True)
+    out = _wald(names, theta, hac.cov, z, "sandwich", level,
+                {"kernel": hac.kernel, "bandwidth_rule": hac.rule,
+                 "bandwidth_samples": hac.bandwidth, "n_samples": hac.n_samples,
+                 "n_effective": hac.n_effective, "critical_value": "fixed-b (Kiefer & "
+                 "Vogelsang 2005)", "scores": "measured residuals" if meat else "fit residuals"})
+    lo, hi = dict(out.lower), dict(out.upper)
+    near = [i for i, g in enumerate(names)
+            if at_bound[i] or lo[g] < lower[i] or hi[g] > upper[i]]
+    if not (profile and near):
+        for i in near:
+            lo[names[i]], hi[names[i]] = max(lo[names[i]], lower[i]), min(hi[names[i]],
+                                                                          upper[i])
+        return replace(out, lower=lo, upper=hi)
+    # The calibration of a gain at its bound needs its variance with the bound released.
+    free = hac if not np.any(at_bound) else hac_covariance(scores, hessian,
+                                                           n_residuals=n_residuals)
+    profiled = []
+    for i in near:
+        prof = profile_interval(cost, theta, lower, upper, i, free.cov, z=z, hessian=hessian)
+        lo[names[i]] = lower[i] if prof.lower_at_bound else prof.lower
+        hi[names[i]] = upper[i] if prof.upper_at_bound else prof.upper
+        profiled.append(names[i])
+    return replace(out, lower=lo, upper=hi, profiled=tuple(profiled))
+
+
+def classical(unc: Uncertainty, theta, which: str, level=LEVEL) -> Intervals:
+    """Wald intervals of the white-noise (``white``) or thesis (``thesis``) covariance.
+
+    Parameters
+    ----------
+    unc : Uncertainty
+        From :func:`bikeopt.estimation.uncertainty.covariances`.
+    theta : ndarray, shape (p,)
+    which : {"white", "thesis"}
+    level : float
+
+    Returns
+    -------
+    Intervals
+    """
+    if which not in ("white", "thesis"):
+        raise BikeoptInputError("method", which, "'white' or 'thesis'")
+    cov = unc.asymptotic_cov if which == "white" else unc.thesis_cov
+    formula = "2 V_N / (m - p) H^-1" if which == "white" else "V_N H^-1 (eq. 3.14)"
+    return _wald(list(unc.names), np.asarray(theta, dtype=float), cov,
+                 normal_critical_value(level), which, level, {"covariance": formula})
+
+
+def corrected(base: Intervals, correction, lower, upper) -> Intervals:
+    """``base`` moved to a bias-corrected estimate (:mod:`bikeopt.estimation.correction`).
+
+    Wald intervals of the corrected covariance with ``base``'s critical value; a gain without
+    one (at a bound) keeps ``base``'s interval shifted by its correction. Both are clipped to
+    the bounds.
+
+    Parameters
+    ----------
+    base : Intervals
+        The estimate's intervals (the sandwich).
+    correction : BiasCorrection
+    lower, upper : array_like, shape (p,)
+
+    Returns
+    -------
+    Intervals
+    """
+    names = list(base.std)
+    theta = np.asarray(correction.estimate)
+    out = _wald(names, theta, correction.cov, base.critical_value, base.method, base.level,
+                {**base.details, "bias_correction": "indirect inference (noise-free replay)"})
+    lo, hi = dict(out.lower), dict(out.upper)
+    for i, g in enumerate(names):
+        if not np.isfinite(out.std[g]):
+            shift = theta[i] - correction.history[0][i]
+            lo[g], hi[g] = base.lower[g] + shift, base.upper[g] + shift
+        lo[g], hi[g] = max(lo[g], lower[i]), min(hi[g], upper[i])
+    return replace(out, lower=lo, upper=hi, method=f"{base.method}, bias-corrected",
+                   profiled=base.profiled)

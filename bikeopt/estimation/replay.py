@@ -1,0 +1,205 @@
+"""A fit's data pipeline replayed on records simulated from gains (bias correction, bootstrap).
+
+For a problem fitted to a dataset, :class:`Replay` holds the runs' recorded perturbations and
+the pipeline's settings, and turns gains into what the estimator would have seen had the data
+come from the problem's own model at those gains:
+
+1. the loop (the problem's plant, rider and neuromuscular filter) is simulated at 5 ms from
+   rest, driven by the step mean of each run's recorded ``w`` (the input the fit assumed), with
+   an optional remnant;
+2. the record is rebuilt at the recording rate between the steps (exact zero-order hold,
+   :func:`bikeopt.data.recording.record`), with optional white sensor noise; its ``w`` column
+   is the run's own record (noise included, as the pipeline saw it);
+3. the experiment's pipeline runs on it: for :class:`MeasuredSignals` the resampling to the
+   fit's rate; for :class:`NonparametricOutputs` the FIR identification of every run with the
+   dataset's FIR settings (3.08 s, 10 Hz low-pass), the IRFs convolved with the run's ``w``,
+   then the resampling;
+4. the problem's cost on those targets is minimised by IPOPT from a given point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from bikeopt.data.format import SIGNALS, Run
+from bikeopt.data.recording import DT, record
+from bikeopt.data.resample import resample_columns, step_mean
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.cost import FitRun, GrayBoxCost
+from bikeopt.estimation.experiment import (
+    DataProducts,
+    Experiment,
+    NonparametricOutputs,
+    recorded_run,
+)
+from bikeopt.estimation.multistart import bounds, run_start
+from bikeopt.nonparametric import FirResults, FirSettings, identify_run, nonparametric_output
+
+
+@dataclass(frozen=True, eq=False)
+class Replay:
+    """The pipeline of one problem's fit, ready to replay.
+
+    Attributes
+    ----------
+    problem : IdentificationProblem
+    run_ids : tuple of str
+        The fitted runs, in the cost's order.
+    w : tuple of ndarray
+        Each run's recorded perturbation at :attr:`rate` [N or N m].
+    rate : float
+        Recording rate [Hz], a whole multiple of the 200 Hz loop rate.
+    fir : FirSettings
+        The FIR settings of the non-parametric step (used for non-parametric targets).
+    channels : tuple of str
+        Target channels of the cost.
+    """
+
+    problem: object
+    run_ids: tuple
+    w: tuple
+    rate: float
+    fir: FirSettings
+    channels: tuple
+
+    @classmethod
+    def of(cls, problem, cost: GrayBoxCost, products: DataProducts) -> Replay:
+        """The replay of ``problem``'s fit on ``cost``'s runs of the prepared data.
+
+        Parameters
+        ----------
+        problem : IdentificationProblem
+            With an :class:`Experiment` as data.
+        cost : GrayBoxCost
+            Its cost (gives the runs and channels).
+        products : DataProducts
+
+        Returns
+        -------
+        Replay
+        """
+        if not isinstance(problem.data, Experiment) or products is None:
+            raise BikeoptInputError("data", type(problem.data).__name__, "a dataset's runs "
+                                    "(a replay needs their recorded perturbation)",
+                                    problem.name)
+        runs = [recorded_run(products, r.run_id) for r in cost.runs]
+        rate = runs[0].sample_rate
+        up = rate * DT
+        if abs(up - round(up)) > 1e-9:
+            raise BikeoptInputError("sample rate", rate, "a whole multiple of 200 Hz",
+                                    problem.name)
+        summary = FirResults.open(products.fir, products.dataset).summary
+        channels = tuple(sorted({t.channel for t in cost.terms if t.kind == "fit"}))
+        # Each output's FIR is a least-squares problem of its own: the fitted ones suffice.
+        fir = replace(FirSettings(**summary["settings"]), outputs=channels,
+                      exclusion_outputs=())
+        return cls(problem=problem, run_ids=tuple(r.run_id for r in runs),
+                   w=tuple(np.asarray(r["w"]) for r in runs), rate=rate, fir=fir,
+                   channels=channels)
+
+    @property
+    def up(self) -> int:
+        """Record samples per loop step."""
+        return int(round(self.rate * DT))
+
+    def records(self, theta, remnant_std: float = 0.0, sensor_std=None, rng=None) -> list:
+        """Records of every run simulated at the free gains ``theta``.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains (the problem's rider model's free gains, in order).
+        remnant_std : float
+            White remnant on the neural command per 5 ms step [N m].
+        sensor_std : dict, optional
+            Channel -> standard deviation of white noise added at the recording rate.
+        rng : numpy.random.Generator, optional
+            Needed when there is noise.
+
+        Returns
+        -------
+        list of dict
+            Per run: channel -> ndarray at :attr:`rate`.
+        """
+        loop = self.problem.loop()
+        gains = dict(self.problem.rider.fixed_gains)
+        gains.update(zip(self.problem.rider.free_gains, map(float, theta), strict=True))
+        out = []
+        for w_record in self.w:
+            w5 = step_mean(w_record, self.rate, 1.0 / DT)
+            remnant = (remnant_std * rng.standard_normal(w5.size) if remnant_std
+                       else np.zeros(w5.size))
+            columns = record(loop, gains, w5, remnant, self.up)
+            n = min(w_record.size, columns["w"].size)
+            columns = {k: v[:n] for k, v in columns.items()}
+            columns["w"] = w_record[:n]
+            for name, std in (sensor_std or {}).items():
+                if std and name != "w":
+                    columns[name] = columns[name] + std * rng.standard_normal(n)
+            out.append(columns)
+        return out
+
+    def targets(self, records) -> list[FitRun]:
+        """The experiment's pipeline on ``records``: the fit's runs and targets.
+
+        Parameters
+        ----------
+        records : list of dict
+            From :meth:`records`.
+
+        Returns
+        -------
+        list of FitRun
+        """
+        rate_out = 1.0 / self.problem.dt
+        runs = []
+        for run_id, columns in zip(self.run_ids, records, strict=True):
+            if isinstance(self.problem.data, NonparametricOutputs):
+                n = columns["w"].size
+                kind = "lateral" if self.problem.plant.has_heading else "steering"
+                run = Run(run_id=run_id, rider="replay", speed=self.problem.speed,
+                          condition="haptics-on", perturbation=kind, subset="train",
+                          sample_rate=self.rate, time=np.arange(n) / self.rate,
+                          signals={s: columns.get(s, np.zeros(n)) for s in SIGNALS})
+                fir = identify_run(run, self.fir)
+                columns = {"w": columns["w"],
+                           **nonparametric_output({c: fir.filtered[c] for c in self.channels},
+                                                  columns["w"], self.rate)}
+            low = resample_columns({c: columns[c] for c in ("w", *self.channels)}, self.rate,
+                                   rate_out)
+            runs.append(FitRun(run_id, low["w"], {c: low[c] for c in self.channels}))
+        return runs
+
+    def cost(self, records) -> GrayBoxCost:
+        """The problem's cost on the replayed targets.
+
+        Parameters
+        ----------
+        records : list of dict
+
+        Returns
+        -------
+        GrayBoxCost
+        """
+        loop = self.problem.loop()
+        return GrayBoxCost(loop, self.targets(records), self.problem.cost,
+                           loop.rider.free_gains)
+
+    def refit(self, records, x0, ipopt_options=None):
+        """Minimise the replayed cost by one IPOPT solve from ``x0``.
+
+        Parameters
+        ----------
+        records : list of dict
+        x0 : array_like, shape (p,)
+        ipopt_options : dict, optional
+
+        Returns
+        -------
+        StartRecord
+        """
+        cost = self.cost(records)
+        lower, upper = bounds(cost)
+        return run_start(cost, 0, np.clip(x0, lower, upper), lower, upper, ipopt_options)
