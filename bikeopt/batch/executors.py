@@ -61,6 +61,11 @@ class ExecutorSpec:
 class Pool:
     """A running executor: submit tasks, know how many to keep in flight, restart after a crash.
 
+    Parameters
+    ----------
+    spec : ExecutorSpec
+        Where to run; nothing starts until :meth:`start`.
+
     Attributes
     ----------
     description : str
@@ -73,6 +78,18 @@ class Pool:
         self.description = ""
 
     def start(self) -> Pool:
+        """Start the local processes, the LocalCluster or the connection to the scheduler.
+
+        Returns
+        -------
+        Pool
+            ``self``, started.
+
+        Raises
+        ------
+        BikeoptInputError
+            If a remote scheduler cannot be reached within ``spec.connect_timeout``.
+        """
         spec = self.spec
         if spec.scheduler is None:
             n = spec.workers or available_cores()
@@ -107,6 +124,20 @@ class Pool:
         return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
 
     def submit(self, fn, *args):
+        """Run ``fn(*args)`` on a worker.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable module-level function.
+        *args
+            Its (picklable) arguments.
+
+        Returns
+        -------
+        concurrent.futures.Future
+            The future of its result.
+        """
         return self._executor.submit(fn, *args)
 
     @property
@@ -115,11 +146,19 @@ class Pool:
         return self._client is None
 
     def restart(self) -> None:
+        """Cancel pending work and start afresh (a local pool is broken once a worker died)."""
         self._executor.shutdown(wait=False, cancel_futures=True)
         self.start()
 
     def close(self, abort: bool = False) -> None:
-        """Shut down; ``abort`` (an exception or Ctrl-C) also stops running local fits."""
+        """Shut down the executor and any client and cluster it started.
+
+        Parameters
+        ----------
+        abort : bool
+            The batch is abandoned (an exception or Ctrl-C): stop running local fits at once
+            instead of waiting for them. Pending work is cancelled either way.
+        """
         if self._executor is not None:
             if abort and self._client is None:
                 self._executor.terminate()
@@ -136,7 +175,18 @@ class Pool:
 
 @contextlib.contextmanager
 def open_pool(spec: ExecutorSpec):
-    """Start the executor of ``spec`` for the duration of a ``with`` block."""
+    """Start the executor of ``spec`` for the duration of a ``with`` block.
+
+    Parameters
+    ----------
+    spec : ExecutorSpec
+        Where to run.
+
+    Yields
+    ------
+    Pool
+        The started pool; it is closed on leaving the block (aborted on an exception).
+    """
     pool = Pool(spec).start()
     try:
         yield pool

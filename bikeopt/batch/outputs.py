@@ -56,7 +56,18 @@ def _figure(draw, path: Path, log) -> list[Path]:
 
 
 def fit_lines(results) -> list[str]:
-    """One line per fit: cost, starts at the best cost, estimates."""
+    """One line per fit: cost, starts at the best cost, estimates.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Finished fits.
+
+    Returns
+    -------
+    list of str
+        ``"  <problem>: V_N=..., <n>/<starts> starts at best; <name>=<value>, ..."``.
+    """
     lines = []
     for r in results:
         est = ", ".join(f"{k}={v:.4g}" for k, v in r.estimates.items())

@@ -87,6 +87,14 @@ class BatchSummary:
         return out
 
     def to_dict(self) -> dict:
+        """The summary as written to ``OUT/batch.json`` (without the results themselves).
+
+        Returns
+        -------
+        dict
+            The counts, ``redone`` and ``failed`` as lists of pairs, ``wall_seconds``,
+            ``throughput_per_hour``, ``executor`` and the ``finished`` task ids.
+        """
         return {"total": self.total, "done": self.done, "resumed": self.resumed,
                 "redone": [list(r) for r in self.redone],
                 "failed": [list(f) for f in self.failed], "wall_seconds": self.wall_seconds,

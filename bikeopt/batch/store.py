@@ -38,7 +38,20 @@ TIMING_KEYS = ("wall_seconds",)
 
 
 def durable_write(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically and durably (temporary file, fsync, rename)."""
+    """Write ``data`` to ``path`` atomically and durably (temporary file, fsync, rename).
+
+    Parameters
+    ----------
+    path : str or Path
+        Target file; its folder is created if missing.
+    data : bytes
+        The whole new content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return atomic_write_bytes(path, data, durable=True)
 
 
@@ -47,7 +60,18 @@ def _canonical(obj) -> bytes:
 
 
 def normalized(obj):
-    """``obj`` as it reads back from JSON (tuples become lists, NaN and infinities None)."""
+    """``obj`` as it reads back from JSON (tuples become lists, NaN and infinities None).
+
+    Parameters
+    ----------
+    obj : object
+        Anything :func:`bikeopt.estimation.result.clean` makes JSON-serializable.
+
+    Returns
+    -------
+    object
+        Plain dicts, lists, strings, numbers and None.
+    """
     return json.loads(json.dumps(clean(obj)))
 
 
@@ -56,6 +80,17 @@ def result_digest(result: dict) -> str:
 
     Left out: ``provenance`` (command line, versions, task id), the wall time in
     ``diagnostics`` and every start's ``seconds``.
+
+    Parameters
+    ----------
+    result : dict
+        A result as written or as read back; it is normalized first, so both give the same
+        digest.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
     """
     content = {k: v for k, v in result.items() if k != "provenance"}
     content["diagnostics"] = {k: v for k, v in result.get("diagnostics", {}).items()
@@ -100,12 +135,45 @@ class TaskStore:
         self.figures = self.out / "figures"
 
     def result_path(self, task_id: str) -> Path:
+        """``OUT/fits/<task id>.json``, the stored result of a task.
+
+        Parameters
+        ----------
+        task_id : str
+            The task's id.
+
+        Returns
+        -------
+        Path
+        """
         return self.fits / f"{task_id}.json"
 
     def failed_path(self, task_id: str) -> Path:
+        """``OUT/fits/<task id>.failed.json``, the record of a task that raised.
+
+        Parameters
+        ----------
+        task_id : str
+            The task's id.
+
+        Returns
+        -------
+        Path
+        """
         return self.fits / f"{task_id}.failed.json"
 
     def figure_path(self, task_id: str) -> Path:
+        """``OUT/figures/fit_<task id>.png``, the figure of a task.
+
+        Parameters
+        ----------
+        task_id : str
+            The task's id.
+
+        Returns
+        -------
+        Path
+        """
         return self.figures / f"fit_{task_id}.png"
 
     def check(self, task, dataset_digest: str | None = None) -> Check:
@@ -150,7 +218,25 @@ class TaskStore:
         return Check("done", "", result)
 
     def save_result(self, task, result: dict, outcome=None) -> Path:
-        """Persist a finished task (its checksum and batch provenance added)."""
+        """Persist a finished task (its checksum and batch provenance added).
+
+        A failure record of an earlier attempt is removed.
+
+        Parameters
+        ----------
+        task : Task
+            The task that was run.
+        result : dict
+            Its ``FitResult.to_dict()``; not modified.
+        outcome : Outcome, optional
+            The worker's report; its ``worker`` and ``seconds`` go into
+            ``provenance["batch"]``.
+
+        Returns
+        -------
+        Path
+            The result file.
+        """
         result = dict(result)
         provenance = dict(result.get("provenance") or {})
         provenance["batch"] = {"result_sha256": result_digest(result),
@@ -164,7 +250,24 @@ class TaskStore:
         return path
 
     def save_failure(self, task, error: str, trace: str = "", worker: str = "") -> Path:
-        """Record a failed task; the latest attempt wins, so an older result is removed."""
+        """Record a failed task; the latest attempt wins, so an older result is removed.
+
+        Parameters
+        ----------
+        task : Task
+            The task that raised.
+        error : str
+            ``Type: message`` of the exception.
+        trace : str
+            Its formatted traceback.
+        worker : str
+            ``host:pid`` of the process that ran it.
+
+        Returns
+        -------
+        Path
+            The failure record.
+        """
         record = {"task_id": task.task_id, "problem": normalized(task.problem.to_dict()),
                   "error": error, "traceback": trace, "worker": worker,
                   "provenance": normalized(task.full_provenance())}
@@ -175,6 +278,19 @@ class TaskStore:
         return path
 
     def save_figure(self, task_id: str, png: bytes) -> Path:
+        """Write a task's figure durably to :meth:`figure_path`.
+
+        Parameters
+        ----------
+        task_id : str
+            The task's id.
+        png : bytes
+            The PNG file's content.
+
+        Returns
+        -------
+        Path
+        """
         return durable_write(self.figure_path(task_id), png)
 
     def clean_temporaries(self) -> list[Path]:
