@@ -18,7 +18,13 @@ from bikeopt.estimation.problemfile import load_problem_file
 
 
 def register(sub) -> None:
-    """Add the ``compare`` subcommand to ``sub``."""
+    """Add the ``compare`` subcommand to ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``add_subparsers()`` object of the ``bikeopt`` parser.
+    """
     p = sub.add_parser("compare", help="IPOPT multistart vs the thesis's GA-gradient route",
                        description="Fit one problem by IPOPT multistart (exact derivatives) and "
                        "by the GA-gradient baseline of thesis 3.2.3, and print final cost, "
@@ -56,11 +62,14 @@ def compare(problem, settings):
     Parameters
     ----------
     problem : IdentificationProblem
+        The problem; its cost is built once and shared by both routes.
     settings : FitSettings
+        IPOPT multistart settings; ``settings.seed`` also seeds the GA.
 
     Returns
     -------
     tuple
+        ``(FitResult, BaselineResult, dict)``.
     """
     cost, info = problem.build()
     before = dict(cost.evaluations)
@@ -75,7 +84,26 @@ def _num(v, fmt="{:.6g}"):
 
 
 def table(problem, settings, ipopt, baseline, evals) -> str:
-    """The side-by-side table as text."""
+    """The side-by-side table as text.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+        The fitted problem (its name heads the table).
+    settings : FitSettings
+        The settings both routes used (seed and number of IPOPT starts).
+    ipopt : FitResult
+        The IPOPT multistart fit.
+    baseline : BaselineResult
+        The GA-gradient fit of the same cost.
+    evals : dict
+        The IPOPT route's ``value``, ``gradient`` and ``hessian`` evaluation counts.
+
+    Returns
+    -------
+    str
+        One line per row, without a final newline.
+    """
     rows = [("final cost V_N", _num(ipopt.cost, "{:.10g}"), _num(baseline.cost, "{:.10g}"))]
     for g in baseline.free:
         rows.append((f"{g} [{ipopt.units.get(g, '')}]", _num(ipopt.estimates[g]),
@@ -107,6 +135,18 @@ def table(problem, settings, ipopt, baseline, evals) -> str:
 
 
 def run(args) -> int:
+    """Fit the chosen problem by both routes and print the table (or ``--json``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options :func:`register` adds).
+
+    Returns
+    -------
+    int
+        Exit status: always 0.
+    """
     problem, settings = _problem(args)
     ipopt, baseline, evals = compare(problem, settings)
     if args.json:

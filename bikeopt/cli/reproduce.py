@@ -11,7 +11,13 @@ from bikeopt.thesis import reproduction as report
 
 
 def register(sub) -> None:
-    """Add the ``reproduce`` subcommand to ``sub``."""
+    """Add the ``reproduce`` subcommand to ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``add_subparsers()`` object of the ``bikeopt`` parser.
+    """
     p = sub.add_parser("reproduce", help="reproduce the thesis's tables into results/",
                        description="Fit the thesis's problem files (Tables 3.2, 3.3, 3.4, D.1, "
                        "4.1) as one resumable batch, evaluate Table 3.1 on the validation "
@@ -40,7 +46,18 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    """Run (or resume) the reproduction and write its report."""
+    """Run (or resume) the reproduction and write its report.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options :func:`register` adds).
+
+    Returns
+    -------
+    int
+        Exit status: 1 if a task of this run failed, else 0.
+    """
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
     changes = {"starts": args.starts} if args.starts is not None else None

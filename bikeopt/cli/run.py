@@ -25,7 +25,23 @@ from bikeopt.estimation.problemfile import load_problem_file
 
 
 def estimator_list(text: str) -> tuple[str, ...]:
-    """Comma-separated estimator names of :data:`bikeopt.estimation.problem.ESTIMATORS`."""
+    """Comma-separated estimator names of :data:`bikeopt.estimation.problem.ESTIMATORS`.
+
+    Parameters
+    ----------
+    text : str
+        The option's value, e.g. ``thesis,oe-measured``.
+
+    Returns
+    -------
+    tuple of str
+        The names, in the order given.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        For a name that is not an estimator (argparse reports it as a usage error).
+    """
     parts = names(text)
     bad = [p for p in parts if p not in ESTIMATORS]
     if bad:
@@ -35,7 +51,13 @@ def estimator_list(text: str) -> tuple[str, ...]:
 
 
 def register(sub) -> None:
-    """Add the ``run`` subcommand to ``sub``."""
+    """Add the ``run`` subcommand to ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``add_subparsers()`` object of the ``bikeopt`` parser.
+    """
     p = sub.add_parser("run", help="fit the problems of a problems/*.py file (as a batch)",
                        description="Gray-box fits by IPOPT multistart with exact derivatives, "
                        "one task per fit on local processes or a Dask cluster; writes one JSON "
@@ -106,7 +128,18 @@ def tasks_of(args):
 
 
 def run(args) -> int:
-    """Run the batch and print its summary, the fits and the files written."""
+    """Run the batch and print its summary, the fits and the files written.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line (the options :func:`register` adds).
+
+    Returns
+    -------
+    int
+        Exit status: 1 if a task failed or a fit has no converged start, else 0.
+    """
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     pfile, tasks = tasks_of(args)
     out = Path(args.out or Path("results") / "runs" / pfile.path.stem)
