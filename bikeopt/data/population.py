@@ -74,6 +74,15 @@ def steering_proposal(z: np.ndarray, spread: float, speeds) -> dict:
 
     ``spread = 1`` reproduces the published standard deviations; 0 gives the mean rider.
 
+    Parameters
+    ----------
+    z : ndarray, shape (7,)
+        One standard normal per gain of :data:`STEERING_GAINS`.
+    spread : float
+        Multiple of Table 4.1's standard deviations [-].
+    speeds : sequence of float
+        Speeds of thesis Table 4.1 [m/s].
+
     Returns
     -------
     dict

@@ -34,14 +34,42 @@ DT = 0.005
 
 
 def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
-    """The bicycle of a synthetic run: steer-by-wire with haptics on/off (lateral), or the
-    chapter-4 steering-perturbation variant (haptics on)."""
+    """The bicycle of a synthetic run.
+
+    Steer-by-wire with haptics on or off (lateral), or the chapter-4 steering-perturbation
+    variant (haptics on).
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
+    condition : {"haptics-on", "haptics-off"}
+        Bicycle condition of a lateral run (ignored for steering runs, always haptics on).
+
+    Returns
+    -------
+    BicycleModel
+    """
     return bicycles.plant(condition if kind == "lateral" else "steering")
 
 
 def rider_model(kind: str) -> riders.RiderModel:
-    """VDROP with a haptics-on internal model (lateral; the rider does not re-learn the
-    haptics-off bicycle, thesis 3.3.3), or the cocontraction model (steering)."""
+    """The rider model of a synthetic run.
+
+    VDROP with a haptics-on internal model in both lateral conditions (the rider does not
+    re-learn the haptics-off bicycle, thesis 3.3.3), or the cocontraction model (steering).
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
+
+    Returns
+    -------
+    RiderModel
+    """
     if kind == "lateral":
         return riders.vdrop(internal_model=bicycles.learned("haptics-off"))
     return riders.cocontraction()
@@ -49,7 +77,17 @@ def rider_model(kind: str) -> riders.RiderModel:
 
 @dataclass(frozen=True, eq=False)
 class Loop:
-    """One run's closed loop at its gains, with its spectral radius (< 1: stable)."""
+    """One run's closed loop at its gains, with its spectral radius (< 1: stable).
+
+    Attributes
+    ----------
+    closed_loop : ClosedLoop
+        Plant and rider model at the run's speed, ``dt = 5`` ms.
+    gains : dict
+        Gain name -> value (units of :data:`bikeopt.model.riders.GAIN_UNITS`).
+    spectral_radius : float
+        Largest eigenvalue magnitude of the closed-loop map at ``gains`` [-].
+    """
 
     closed_loop: ClosedLoop
     gains: dict
@@ -58,8 +96,27 @@ class Loop:
 
 def make_loop(kind: str, condition: str, speed: float, gains: dict,
               neuromuscular: NeuromuscularParameters | None = None) -> Loop:
-    """Build the closed loop of a run and measure its stability
-    (:meth:`ClosedLoop.spectral_radius`)."""
+    """Build the closed loop of a run and measure its stability.
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
+    condition : {"haptics-on", "haptics-off"}
+        Bicycle condition of a lateral run (ignored for steering runs, always haptics on).
+    speed : float
+        Forward speed [m/s].
+    gains : dict
+        Gain name -> value of the run's rider; copied.
+    neuromuscular : NeuromuscularParameters, optional
+        The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
+
+    Returns
+    -------
+    Loop
+        The loop with its :meth:`ClosedLoop.spectral_radius` at ``gains``.
+    """
     cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider_model(kind),
                     neuromuscular=neuromuscular, dt=DT)
     return Loop(closed_loop=cl, gains=dict(gains), spectral_radius=cl.spectral_radius(gains))
@@ -71,6 +128,7 @@ def run_loop(loop: Loop, w: np.ndarray, remnant: np.ndarray):
     Parameters
     ----------
     loop : Loop
+        The run's closed loop and gains.
     w, remnant : ndarray, shape (N,)
         Disturbance [N or N m] and remnant on the neural command [N m], per step.
 
@@ -99,8 +157,31 @@ def run_loop(loop: Loop, w: np.ndarray, remnant: np.ndarray):
 
 def recording_plant(kind: str, condition: str, speed: float,
                     neuromuscular: NeuromuscularParameters | None = None):
-    """Continuous plant of the recording: ``(A, G, state_names)`` with ``G`` the input matrix
-    of ``u = [a, (T_int,) w]``; the steering plant gets the kinematic heading appended."""
+    """Continuous plant of the recording, ``x' = A x + G u`` with ``u = [a, (T_int,) w]``.
+
+    The steering plant gets the kinematic heading (eq. 3.3) appended as a last state.
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
+    condition : {"haptics-on", "haptics-off"}
+        Bicycle condition of a lateral run (ignored for steering runs, always haptics on).
+    speed : float
+        Forward speed [m/s].
+    neuromuscular : NeuromuscularParameters, optional
+        The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        State matrix (n = 7 for both kinds: the steering plant's 6 states and heading).
+    G : ndarray, shape (n, m)
+        Input matrix of ``u`` (m = 2 lateral, 3 steering).
+    state_names : tuple of str
+        The n state names.
+    """
     bike = plant_bicycle(kind, condition)
     A, B, H, states, _ = continuous_plant(bike, speed, neuromuscular or schwab2013())
     G = np.column_stack([B, H])
@@ -122,6 +203,22 @@ def heading_on_grid(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, 
 
     Heading has no dynamics of its own (its column of ``A`` is zero, so its ZOH diagonal is 1):
     ``psi_{k+1} = psi_k + Phi[-1, :-1] x_k + Gamma[-1] u_k``.
+
+    Parameters
+    ----------
+    A, G : ndarray, shapes (n + 1, n + 1) and (n + 1, m)
+        Continuous plant with heading last (:func:`recording_plant`, steering).
+    x : ndarray, shape (N, n)
+        Plant states without heading at the steps.
+    u : ndarray, shape (N, m)
+        Inputs held over each step.
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Heading ``psi`` at the steps [rad], 0 at step 0.
     """
     Phi, Gam = zoh(A, G, dt)
     increments = x @ Phi[-1, :-1] + u @ Gam[-1]
@@ -134,13 +231,14 @@ def fine_states(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, dt: 
 
     Parameters
     ----------
-    A, G : ndarray
+    A, G : ndarray, shapes (n, n) and (n, m)
         Continuous plant ``x' = A x + G u``.
     x : ndarray, shape (N, n)
         States at the steps ``t_k = k dt``.
     u : ndarray, shape (N, m)
         Inputs held over each step.
     dt : float
+        Step [s].
     up : int
         Fine samples per step.
 
