@@ -18,9 +18,20 @@ import numpy as np
 
 
 def temporary_name(path: Path) -> Path:
-    """A hidden temporary name beside ``path``, unique to this process: ``.NAME.tmpPID-XXXX``.
+    """A hidden temporary name beside ``path``, unique to each call: ``.NAME.tmpPID-XXXXXXXX``.
 
-    The process id lets cleaners tell a live writer's file from a dead one's.
+    The process id lets cleaners tell a live writer's file from a dead one's; the 8 random hex
+    digits keep two writes of one process apart.
+
+    Parameters
+    ----------
+    path : Path
+        The file to be written.
+
+    Returns
+    -------
+    Path
+        A name in the same folder (so that ``os.replace`` is a rename on one file system).
     """
     return path.with_name(f".{path.name}.tmp{os.getpid()}-{uuid.uuid4().hex[:8]}")
 
