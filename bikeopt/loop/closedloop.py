@@ -133,7 +133,22 @@ class ClosedLoop(DerivativeRoutes):
         return step_map(self.layout)
 
     def inputs(self, w, remnant=None) -> np.ndarray:
-        """Per-step inputs of the step map, one row per step, shape (N, n_inputs)."""
+        """Per-step inputs of the step map, one row per step (see :attr:`Layout.n_inputs`).
+
+        Parameters
+        ----------
+        w : array_like, shape (N,)
+            Disturbance per step: lateral force [N] or steer torque [N m].
+        remnant : array_like, shape (N,), optional
+            Added to the neural command [N m] (default zero).
+
+        Returns
+        -------
+        ndarray, shape (N, n_inputs)
+            Columns ``w``, ``remnant``, the intrinsic-torque injection ``q`` (cocontraction,
+            zero here), then in the delay-free form the predictor errors ``E`` (one per
+            channel) filtered from ``w`` (zero for the zero-delay model).
+        """
         w = np.asarray(w, dtype=float)
         if w.ndim != 1 or w.size == 0:
             raise BikeoptInputError("w", f"array of shape {w.shape}", "a non-empty 1-D array")
@@ -170,6 +185,11 @@ class ClosedLoop(DerivativeRoutes):
             Gains by name or in canonical order (see :meth:`RiderModel.gain_vector`).
         remnant : array_like, shape (N,), optional
             Added to the neural command [N m].
+
+        Returns
+        -------
+        Simulation
+            Every signal of :attr:`output_names` at the N steps.
         """
         K = self.rider.gain_vector(gains)
         U = self.inputs(w, remnant)
@@ -203,6 +223,17 @@ class ClosedLoop(DerivativeRoutes):
     def derivatives(self, w, gains, remnant=None, order: int = 1):
         """Outputs and their exact derivatives with respect to every gain.
 
+        Parameters
+        ----------
+        w : array_like, shape (N,)
+            Disturbance per step: lateral force [N] or steer torque [N m].
+        gains : dict or sequence
+            Gains by name or in canonical order (see :meth:`RiderModel.gain_vector`).
+        remnant : array_like, shape (N,), optional
+            Added to the neural command [N m].
+        order : {1, 2}
+            Highest derivative order.
+
         Returns
         -------
         out : ndarray, shape (N, n_outputs)
@@ -227,6 +258,11 @@ class ClosedLoop(DerivativeRoutes):
     def matrices(self, gains):
         """Dense closed-loop matrices of the step map at ``gains``.
 
+        Parameters
+        ----------
+        gains : dict or sequence
+            Gains by name or in canonical order (see :meth:`RiderModel.gain_vector`).
+
         Returns
         -------
         A_cl : ndarray, shape (n_state, n_state)
@@ -244,7 +280,18 @@ class ClosedLoop(DerivativeRoutes):
         return zn[:, :nz], zn[:, nz:], out[:, :nz], out[:, nz:]
 
     def spectral_radius(self, gains) -> float:
-        """Largest eigenvalue magnitude of the closed-loop map (< 1: stable)."""
+        """Largest eigenvalue magnitude of the closed-loop map (< 1: stable).
+
+        Parameters
+        ----------
+        gains : dict or sequence
+            Gains by name or in canonical order (see :meth:`RiderModel.gain_vector`).
+
+        Returns
+        -------
+        float
+            ``max |eig(A_cl)|`` [-] (ARPACK for more than 64 states, dense otherwise).
+        """
         A_cl = self.matrices(gains)[0]
         if A_cl.shape[0] > 64:
             # The delay lines make A_cl sparse; ARPACK finds the largest eigenvalues in a
@@ -261,4 +308,15 @@ class ClosedLoop(DerivativeRoutes):
         return float(np.max(np.abs(np.linalg.eigvals(A_cl))))
 
     def is_stable(self, gains) -> bool:
+        """Whether the closed loop is asymptotically stable at ``gains`` (spectral radius < 1).
+
+        Parameters
+        ----------
+        gains : dict or sequence
+            Gains by name or in canonical order (see :meth:`RiderModel.gain_vector`).
+
+        Returns
+        -------
+        bool
+        """
         return self.spectral_radius(gains) < 1.0

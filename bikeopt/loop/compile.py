@@ -124,6 +124,12 @@ class LoopRunner:
     available; otherwise CasADi's ``mapaccum`` in its virtual machine. Call it as
     ``runner(z0, U, K, P)`` with ``U`` of shape (N, n_inputs); it returns ``(z_N, out)`` with
     ``out`` of shape (N, n_outputs).
+
+    Parameters
+    ----------
+    step : casadi.Function
+        The step map, inputs ``(z, u, K, P)`` and outputs ``(z_next, out)``, all column
+        vectors; its name names the compiled library.
     """
 
     def __init__(self, step: ca.Function):
@@ -153,6 +159,7 @@ class LoopRunner:
 
     @property
     def is_compiled(self) -> bool:
+        """Whether runs use the compiled C loop (False: CasADi's virtual machine)."""
         return self._lib is not None
 
     def __call__(self, z0, U, K, P):

@@ -26,12 +26,34 @@ from bikeopt.loop.stepmap import step_map
 
 
 def layout_key(layout: Layout) -> str:
-    """A short name for a layout that is the same in every process (unlike ``hash``)."""
+    """A short name for a layout that is the same in every process (unlike ``hash``).
+
+    Parameters
+    ----------
+    layout : Layout
+        The loop's layout.
+
+    Returns
+    -------
+    str
+        The first 10 hexadecimal digits of the SHA-1 of ``repr(layout)``.
+    """
     return hashlib.sha1(repr(layout).encode()).hexdigest()[:10]
 
 
 def pairs(n: int) -> list[tuple[int, int]]:
-    """Index pairs ``(i, j)``, ``i <= j``, in the order of the second-order blocks."""
+    """Index pairs ``(i, j)``, ``i <= j``, in the order of the second-order blocks.
+
+    Parameters
+    ----------
+    n : int
+        Number of gains.
+
+    Returns
+    -------
+    list of (int, int)
+        ``n (n + 1) / 2`` pairs, row by row: ``(0, 0), (0, 1), ..., (1, 1), ...``.
+    """
     return [(i, j) for i in range(n) for j in range(i, n)]
 
 
@@ -41,6 +63,18 @@ def augmented_map(layout: Layout, order: int) -> ca.Function:
 
     The augmented state is ``[z, S_0, ..., S_{g-1}, S_00, S_01, ...]`` and the augmented output
     ``[out, dout/dK_0, ..., d2out/dK_0dK_0, ...]``, each block of the length of ``z`` or ``out``.
+
+    Parameters
+    ----------
+    layout : Layout
+        The loop's layout.
+    order : {0, 1, 2}
+        Highest derivative order; 0 is the step map itself.
+
+    Returns
+    -------
+    casadi.Function
+        ``(z, u, K, P) -> (z_next, out)`` on the augmented state and output.
     """
     f = step_map(layout)
     if order == 0:
@@ -71,7 +105,19 @@ def augmented_map(layout: Layout, order: int) -> ca.Function:
 
 @functools.lru_cache(maxsize=64)
 def runner(layout: Layout, order: int) -> LoopRunner:
-    """A (compiled when possible) whole-run evaluator of :func:`augmented_map`, cached."""
+    """A (compiled when possible) whole-run evaluator of :func:`augmented_map`, cached.
+
+    Parameters
+    ----------
+    layout : Layout
+        The loop's layout.
+    order : {0, 1, 2}
+        Highest derivative order.
+
+    Returns
+    -------
+    LoopRunner
+    """
     f = augmented_map(layout, order)
     if order == 0:
         f = ca.Function(f"step_{layout_key(layout)}", f.sx_in(), f.call(f.sx_in()),
@@ -91,6 +137,16 @@ def adjoint_runner(layout: Layout) -> LoopRunner:
     signal of the nominal run where the injection enters (``a = -K s + r``,
     ``T_int = -K_int x + q``), so ``dJ/dK_i = -sum_k s_{i,k} dJ/dr_k``.
     The map is run over reversed steps with per-step input ``g_k``.
+
+    Parameters
+    ----------
+    layout : Layout
+        The loop's layout.
+
+    Returns
+    -------
+    LoopRunner
+        ``(lambda, g, K, P) -> (lambda_prev, dJ/d[r(, q)])`` per (reversed) step.
     """
     f = step_map(layout)
     nz, nu, no = layout.n_state, layout.n_inputs, layout.n_outputs
@@ -169,9 +225,17 @@ class DerivativeRoutes:
 
         One backward pass of the transposed loop (:func:`bikeopt.loop.derivatives.adjoint_runner`).
 
+        Parameters
+        ----------
+        output_gradient : ndarray, shape (N, n_outputs)
+            Derivative of the cost with respect to every output at every step.
+        K : ndarray, shape (n_gains,)
+            All gains in canonical order.
+
         Returns
         -------
         ndarray, shape (N, 1 or 2)
+            ``dJ/dr_k`` (and ``dJ/dq_k`` for the cocontraction model) at every step.
         """
         back = adjoint_runner(self.layout)
         _, mu = back(np.zeros(back.nz), np.ascontiguousarray(output_gradient[::-1]),
@@ -237,6 +301,8 @@ class DerivativeRoutes:
         ----------
         out : ndarray, shape (N, n_outputs)
             Nominal outputs at ``K``.
+        K : ndarray, shape (n_gains,)
+            All gains in canonical order.
         output_gradient : ndarray, shape (N, n_outputs)
             ``dC/dout``.
         output_curvature : ndarray, shape (N, n_outputs)

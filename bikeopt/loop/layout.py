@@ -74,8 +74,11 @@ class Layout:
 
     @property
     def n_inputs(self) -> int:
-        """Per-step inputs: ``[w, remnant]``, an intrinsic-torque injection ``q`` (cocontraction),
-        then ``E`` (one per channel) in the delay-free form."""
+        """Number of per-step inputs of the step map.
+
+        ``[w, remnant]``, an intrinsic-torque injection ``q`` (cocontraction), then ``E`` (one
+        per channel) in the delay-free form.
+        """
         return self.e_offset + (self.n_channels if self.form == "delay-free" else 0)
 
     @property
@@ -85,8 +88,11 @@ class Layout:
 
     @property
     def n_outputs(self) -> int:
-        """Per-step outputs: the sensed channels, ``a``, for cocontraction ``T_ref, T_int``, then
-        the signals the rider feeds back (``s``, one per channel)."""
+        """Number of per-step outputs of the step map.
+
+        The sensed channels, ``a``, for cocontraction ``T_ref, T_int``, then the signals the
+        rider feeds back (``s``, one per channel).
+        """
         return 2 * self.n_channels + 1 + (2 if self.intrinsic else 0)
 
     @property

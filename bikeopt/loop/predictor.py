@@ -52,7 +52,18 @@ class Segment:
 
 
 def levels(steps) -> list[int]:
-    """Distinct delay levels from ``D`` down to 0."""
+    """Distinct delay levels from ``D`` down to 0.
+
+    Parameters
+    ----------
+    steps : sequence of int
+        Delay of each sensed channel in steps.
+
+    Returns
+    -------
+    list of int
+        The distinct delays and 0, in decreasing order.
+    """
     return sorted(set(steps) | {0}, reverse=True)
 
 
