@@ -5,21 +5,16 @@ Thesis 3.2.3: a genetic algorithm (population ten times the number of gains, cro
 estimate gives the covariance ``cov = V_N H^-1`` (eq. 3.14) and the coefficients of variation
 ``CV_i = sqrt(cov_ii) / |theta_i|`` (eq. 3.16). Here:
 
-- the GA is PyGAD's (optional extra ``ga``), configured like MATLAB's ``ga`` of the thesis as
-  far as PyGAD allows (docs/baseline.md lists every difference):
-  ``10 n`` individuals uniform in the start box of every gain, ``ceil(0.05 pop)`` elites, rank
-  fitness scaling with stochastic universal selection, 85 % of the other children by scattered
-  crossover and 15 % by mutation, stopping at the fitness limit, after 50 generations without
-  improvement or at the generation budget;
+- the GA is PyGAD's (optional extra ``ga``), configured like MATLAB's ``ga`` of the thesis as far
+  as PyGAD allows (:class:`GASettings`; docs/baseline.md compares them setting by setting): rank
+  scaling with stochastic universal selection, scattered crossover, one-gene uniform mutation;
 - the descent is SciPy's L-BFGS-B (bounds of 3.2.3) or BFGS (no bounds) with finite-difference
   gradients (``jac=None``) from the GA's best individual;
 - the covariance uses the descent's inverse-Hessian estimate (``res.hess_inv``) in place of the
-  exact Hessian, through :func:`bikeopt.estimation.uncertainty.covariances` (a gain at a bound
-  is left out).
+  exact Hessian (:func:`thesis_uncertainty`; a gain at a bound is left out).
 
-Unstable trial gains make :meth:`GrayBoxCost.value` return NaN; both stages see a large finite
-penalty instead (costs above the penalty are capped to it). Every cost evaluation is counted and
-timed here, so the result can be compared with IPOPT multistart evaluation for evaluation.
+Both stages see a finite penalty for unstable gains (NaN cost) and for any cost above it. Every
+cost evaluation is counted and timed, to compare with IPOPT multistart evaluation for evaluation.
 """
 
 from __future__ import annotations
@@ -107,11 +102,9 @@ class BaselineResult:
     cost : float
         ``V_N`` there (the true cost; NaN if the loop diverges there).
     cv_thesis : dict
-        Eq. 3.16 with eq. 3.14's covariance from the descent's Hessian estimate (NaN at a
-        bound).
+        Eq. 3.16 with eq. 3.14's covariance from the descent's Hessian estimate (NaN at a bound).
     cv_asymptotic : dict
-        The asymptotic least-squares CVs from the same Hessian estimate (see
-        :mod:`bikeopt.estimation.uncertainty`).
+        Asymptotic least-squares CVs from the same estimate (:mod:`bikeopt.estimation.uncertainty`).
     at_bound : tuple of str
     hessian_inverse : ndarray, shape (p, p)
         The descent's inverse-Hessian estimate of ``V_N``.
@@ -121,8 +114,7 @@ class BaselineResult:
         Its (penalized) cost.
     generations : int
         Generations the GA completed.
-    ga_stop : str
-        ``fitness limit``, ``stall`` or ``generation budget``.
+    ga_stop : {"fitness limit", "stall", "generation budget"}
     descent : dict
         ``success``, ``message``, ``iterations`` of SciPy's minimizer.
     evaluations : dict
@@ -130,8 +122,7 @@ class BaselineResult:
     seconds : dict
         Wall time of ``ga``, ``descent``, ``uncertainty`` and ``total`` [s].
     history : ndarray, shape (n_evaluations, 2)
-        Every evaluation: seconds since the start of the route and the cost the optimizers saw
-        (penalized), in order.
+        Every evaluation in order: seconds since the start, cost the optimizers saw (penalized).
     seed : int
     settings : GASettings
     """
@@ -193,11 +184,18 @@ class PenalizedCost:
         return v
 
     def history(self) -> np.ndarray:
+        """Every call so far as a row ``(seconds since creation, returned cost)``: (calls, 2)."""
         return np.column_stack([self.times, self.values]).reshape(-1, 2)
 
 
 def gene_box(cost) -> tuple[np.ndarray, np.ndarray]:
-    """Where the GA's genes live: the same box as the IPOPT starts."""
+    """Where the GA's genes live, ``(lower, upper)``: the same box as the IPOPT starts.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        Its free gains are the genes (box: :func:`~bikeopt.estimation.multistart.start_box`).
+    """
     from bikeopt.estimation.multistart import start_box
 
     return start_box(cost)
@@ -217,10 +215,9 @@ def _rank_sus(fitness, num_parents, ga):
 def _children(crossover_fraction, lo, hi):
     """PyGAD crossover callable producing MATLAB's split of crossover and mutation children.
 
-    ``round(fraction * n)`` children come from PyGAD's scattered crossover of consecutive
-    parents; the others are copies of the following parents with one gene redrawn uniformly in
-    its box (PyGAD's ``mutation_type`` is then None: mutation children are not crossed and
-    crossover children are not mutated, as in MATLAB).
+    ``round(fraction * n)`` children by PyGAD's scattered crossover of consecutive parents; the
+    others copy the following parents with one gene redrawn uniformly in its box (PyGAD's
+    ``mutation_type`` None: as in MATLAB, mutants are not crossed nor crossed children mutated).
     """
 
     def make(parents, offspring_size, ga):
@@ -307,9 +304,8 @@ def descend(fn, x0, lower, upper, method: str = "L-BFGS-B", options: dict | None
     ----------
     fn : callable
         ``fn(theta) -> float`` (finite everywhere: use :class:`PenalizedCost`).
-    x0 : array_like, shape (p,)
-    lower, upper : array_like, shape (p,)
-        Bounds (may be infinite); ignored by BFGS.
+    x0, lower, upper : array_like, shape (p,)
+        Start and bounds (bounds may be infinite; BFGS ignores them).
     method : {"L-BFGS-B", "BFGS"}
     options : dict, optional
         Passed to :func:`scipy.optimize.minimize`.
@@ -341,11 +337,15 @@ def descend(fn, x0, lower, upper, method: str = "L-BFGS-B", options: dict | None
 
 
 def thesis_uncertainty(names, theta, value: float, hess_inv, n_residuals: int, lower, upper):
-    """Eq. 3.14-3.16 from a descent's inverse-Hessian estimate.
+    """Eq. 3.14-3.16 from a descent's inverse-Hessian estimate, as an ``Uncertainty``.
 
-    ``H = hess_inv^-1`` is passed to :func:`bikeopt.estimation.uncertainty.covariances`, which forms
-    ``cov = V_N H^-1`` (thesis) and ``2 V_N / (m - p) H^-1`` (asymptotic), leaving out gains at a
-    bound (reduced Hessian).
+    Parameters
+    ----------
+    names, theta, value, n_residuals, lower, upper
+        As for :func:`bikeopt.estimation.uncertainty.covariances`, which forms ``V_N H^-1``
+        (thesis) and ``2 V_N / (m - p) H^-1`` (asymptotic), leaving out gains at a bound.
+    hess_inv : array_like, shape (p, p)
+        Inverse-Hessian estimate of ``V_N``; symmetrized, then inverted to ``H``.
     """
     hess_inv = np.asarray(hess_inv, dtype=float)
     H = np.linalg.inv(0.5 * (hess_inv + hess_inv.T))

@@ -145,8 +145,11 @@ class GrayBoxCost:
     Parameters
     ----------
     loop : ClosedLoop
+        The loop whose outputs are fitted.
     runs : sequence of FitRun
+        The data; each run is simulated from rest with its own disturbance.
     terms : sequence of CostTerm
+        The terms of ``V_N``; each channel must be an output of ``loop``.
     free : sequence of str
         Names of the free gains (the decision variables, in this order); the others keep the
         rider model's fixed values.
@@ -173,13 +176,28 @@ class GrayBoxCost:
         self._last_adjoint = None
 
     def full_gains(self, theta) -> np.ndarray:
-        """All gains of the model with the free ones set to ``theta``."""
+        """All gains of the model with the free ones set to ``theta``.
+
+        The rider model's fixed gains keep their values; a gain the rider leaves free but
+        :attr:`free` does not list is 0.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains, in the order of :attr:`free` (units of
+            :data:`bikeopt.model.riders.GAIN_UNITS`).
+
+        Returns
+        -------
+        ndarray, shape (n_gains,)
+            In the canonical order of the rider model's ``gain_names``.
+        """
         K = self.loop.rider.gain_vector({g: 0.0 for g in self.loop.rider.free_gains})
         K[self._idx] = theta
         return K
 
     def _residuals(self, run_index, out):
-        """Per term: ``(sqrt-weight-scaled residual, column)``."""
+        """Per term: the scaled residual ``(yhat - y) / scale`` (effort: ``yhat / scale``)."""
         r = self.runs[run_index]
         res = []
         for t, col in zip(self.terms, self._col, strict=True):
@@ -203,7 +221,19 @@ class GrayBoxCost:
         return not (states.max() <= DIVERGED and states.min() >= -DIVERGED)
 
     def value(self, theta) -> float:
-        """``V_N(theta)``; NaN when the loop diverges (IPOPT then shortens its step)."""
+        """``V_N(theta)``; NaN when the loop diverges (IPOPT then shortens its step).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains, in the order of :attr:`free` (units of
+            :data:`bikeopt.model.riders.GAIN_UNITS`).
+
+        Returns
+        -------
+        float
+            The cost [-]; NaN if an output of a run exceeds :data:`DIVERGED` or is not finite.
+        """
         self.evaluations["value"] += 1
         total = 0.0
         for i, out in enumerate(self._simulate(theta)):
@@ -214,8 +244,22 @@ class GrayBoxCost:
         return total / self.n_samples
 
     def gradient(self, theta) -> np.ndarray:
-        """Exact ``dV_N/dtheta`` by the adjoint method (the last one is reused: IPOPT asks for
-        the gradient again when it builds the Hessian of the Lagrangian)."""
+        """Exact ``dV_N/dtheta`` by the adjoint method.
+
+        The last gradient is reused: IPOPT asks for it again when it builds the Hessian of the
+        Lagrangian.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains, in the order of :attr:`free` (units of
+            :data:`bikeopt.model.riders.GAIN_UNITS`).
+
+        Returns
+        -------
+        ndarray, shape (p,)
+            A new array (the cached one is copied); NaN everywhere when the loop diverges.
+        """
         key = tuple(np.asarray(theta, dtype=float))
         if self._last_gradient is not None and self._last_gradient[0] == key:
             return self._last_gradient[1].copy()
@@ -258,7 +302,19 @@ class GrayBoxCost:
         return grad[self._idx]
 
     def hessian(self, theta) -> np.ndarray:
-        """Exact ``d2V_N/dtheta2``: one run per gain plus one adjoint pass per data run."""
+        """Exact ``d2V_N/dtheta2``: one run per gain plus one adjoint pass per data run.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains, in the order of :attr:`free` (units of
+            :data:`bikeopt.model.riders.GAIN_UNITS`).
+
+        Returns
+        -------
+        ndarray, shape (p, p)
+            Symmetric; NaN everywhere when the loop diverges.
+        """
         self.evaluations["hessian"] += 1
         K = self.full_gains(theta)
         parts = self._adjoint(theta)
@@ -300,5 +356,17 @@ class GrayBoxCost:
         return np.concatenate(rs), np.vstack(Js)
 
     def outputs(self, theta) -> list[np.ndarray]:
-        """Simulated outputs of every run at ``theta``, shape (N, n_outputs) each."""
+        """Simulated outputs of every run at ``theta``.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains, in the order of :attr:`free` (units of
+            :data:`bikeopt.model.riders.GAIN_UNITS`).
+
+        Returns
+        -------
+        list of ndarray, shape (N_run, n_outputs) each
+            One per run, columns :attr:`ClosedLoop.output_names`; the cached arrays, not copies.
+        """
         return self._simulate(theta)

@@ -1,7 +1,6 @@
 """The data of a gray-box fit, as objects: which runs, which signals, prepared once.
 
-An *experiment* says what a problem is fitted to (pyomo parmest's ``Experiment``, kept apart
-from the estimator):
+An *experiment* is what a problem is fitted to, apart from the estimator (parmest's ``Experiment``):
 
 - :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run is turned into FIRs, the IRFs
   are filtered at 10 Hz, the median rider of a subset is found, and its IRFs are convolved with
@@ -92,11 +91,9 @@ class Experiment:
         ``default:lateral``, ``default:steering`` or a dataset folder.
     subset : {"train", "validation"}
     condition : {"haptics-on", "haptics-off"}
-        Condition of the *data* (the thesis fits all three model conditions to haptics-on
-        data).
+        Condition of the *data* (the thesis fits all three model conditions to haptics-on data).
     rider : str
-        ``median``: the subset's median rider (thesis 3.2 step 3); or a rider name (that
-        rider's runs, whatever its subset).
+        ``median`` (the subset's median rider, thesis 3.2 step 3) or a rider name (in any subset).
     fir : str or None
         Folder written by ``bikeopt fir`` to use; default: computed once into the cache.
     """
@@ -262,7 +259,13 @@ def _load(products: DataProducts, run_id: str):
 
 @dataclass(frozen=True)
 class NonparametricOutputs(Experiment):
-    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate."""
+    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate.
+
+    Attributes
+    ----------
+    dataset, subset, condition, rider, fir
+        As for :class:`Experiment`.
+    """
 
     SOURCE: ClassVar[str] = "nonparametric"
 
@@ -287,7 +290,13 @@ class NonparametricOutputs(Experiment):
 
 @dataclass(frozen=True)
 class MeasuredSignals(Experiment):
-    """The measured signals of the same runs, resampled to the fit's rate."""
+    """The measured signals of the same runs, resampled to the fit's rate.
+
+    Attributes
+    ----------
+    dataset, subset, condition, rider, fir
+        As for :class:`Experiment`.
+    """
 
     SOURCE: ClassVar[str] = "measured"
 
@@ -349,10 +358,8 @@ class GivenRuns:
 
         Parameters
         ----------
-        speed : float
-            Unused (the runs are the problem's).
-        channels : sequence of str
-            Unused.
+        speed, channels
+            Unused (the runs are the problem's; see :meth:`Experiment.load`).
         products : None
         rate : float
             [Hz].

@@ -76,7 +76,11 @@ class Objective(_Base):
     n : int
         Number of decision variables.
     value, gradient, hessian : callable
-        ``value(x) -> float``, ``gradient(x) -> (n,)``, ``hessian(x) -> (n, n)``.
+        ``value(x) -> float``, ``gradient(x) -> (n,)``, ``hessian(x) -> (n, n)``, each of a
+        float array ``x`` of shape (n,); ``value`` may return NaN (IPOPT then shortens its
+        step).
+    name : str
+        Name of the CasADi function (and of its gradient and Hessian callbacks).
     """
 
     def __init__(self, n, value, gradient, hessian, name="gray_box_cost"):
@@ -84,24 +88,78 @@ class Objective(_Base):
         super().__init__(name, n, value)
 
     def get_n_in(self):
+        """CasADi callback: one input, ``x``."""
         return 1
 
     def get_n_out(self):
+        """CasADi callback: one output, ``f``."""
         return 1
 
     def get_sparsity_in(self, i):
+        """CasADi callback: ``x`` is a dense (n, 1) column.
+
+        Parameters
+        ----------
+        i : int
+            Index of the input ``x`` (0, the only one).
+
+        Returns
+        -------
+        casadi.Sparsity
+        """
         return ca.Sparsity.dense(self.n, 1)
 
     def get_sparsity_out(self, i):
+        """CasADi callback: ``f`` is a dense scalar.
+
+        Parameters
+        ----------
+        i : int
+            Index of the output ``f`` (0, the only one).
+
+        Returns
+        -------
+        casadi.Sparsity
+        """
         return ca.Sparsity.dense(1, 1)
 
     def eval(self, arg):
+        """CasADi callback: the cost at ``x``.
+
+        Parameters
+        ----------
+        arg : list of casadi.DM
+            ``[x]``, shape (n, 1).
+
+        Returns
+        -------
+        list of float
+            ``[value(x)]``.
+        """
         return [self.fn(np.asarray(arg[0]).ravel())]
 
     def has_jacobian(self):
+        """CasADi callback: the Jacobian (the gradient) is supplied, not finite differences."""
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
+        """CasADi callback: the gradient as a callback whose own Jacobian is the Hessian.
+
+        Parameters
+        ----------
+        name : str
+            Name CasADi gives the Jacobian function.
+        inames, onames : list of str
+            Its input and output names (CasADi's; not needed here).
+        opts : dict
+            Its options (not needed here).
+
+        Returns
+        -------
+        casadi.Callback
+            Inputs ``(x, f)``, output ``df/dx`` of shape (1, n). It is kept on ``self`` so
+            that Python does not collect it while CasADi uses it.
+        """
         self._grad = _Gradient(name, self.n, self._grad_fn, self._hess_fn)
         return self._grad
 
@@ -109,11 +167,25 @@ class Objective(_Base):
 def solve(objective: Objective, x0, lower, upper, options: dict | None = None):
     """Minimize with IPOPT from ``x0`` within bounds (``options`` override the defaults).
 
+    Parameters
+    ----------
+    objective : Objective
+        The cost and its exact derivatives.
+    x0 : array_like, shape (n,)
+        Start.
+    lower, upper : array_like, shape (n,)
+        Bounds on ``x`` (``-inf`` / ``inf``: none).
+    options : dict, optional
+        ``nlpsol`` options (``ipopt.*`` for IPOPT itself) that replace the defaults: exact
+        Hessian, ``tol`` 1e-12, ``acceptable_tol`` 1e-9, ``max_iter`` 200, ``mu_init`` 1e-3,
+        no output.
+
     Returns
     -------
     x : ndarray, shape (n,)
+        The last iterate (also when IPOPT did not succeed).
     stats : dict
-        ``success``, ``return_status``, ``iter_count``, ``f``.
+        ``success``, ``return_status``, ``iter_count`` and ``f``, the cost at ``x``.
     """
     x = ca.MX.sym("x", objective.n)
     # V_N is about 1e-5 to 1e-3, so IPOPT's default barrier of 0.1 outweighs it and the first

@@ -61,6 +61,23 @@ DIRECT_MAX_LAG = 32
 
 
 def check_kernel(kernel: str) -> str:
+    """The kernel name, checked against :data:`KERNELS`.
+
+    Parameters
+    ----------
+    kernel : str
+        A kernel name.
+
+    Returns
+    -------
+    str
+        ``kernel`` itself.
+
+    Raises
+    ------
+    BikeoptInputError
+        If it is not one of :data:`KERNELS`.
+    """
     if kernel not in KERNELS:
         raise BikeoptInputError("kernel", kernel, f"one of {KERNELS}")
     return kernel
@@ -74,6 +91,11 @@ def kernel(name: str, x) -> np.ndarray:
     name : {"bartlett", "parzen", "qs"}
     x : array_like
         Lag over bandwidth [-].
+
+    Returns
+    -------
+    ndarray
+        ``k(x)``, the shape of ``x``; even in ``x``.
     """
     check_kernel(name)
     a = np.abs(np.asarray(x, dtype=float))
@@ -91,7 +113,21 @@ def kernel(name: str, x) -> np.ndarray:
 
 
 def kernel_weights(name: str, bandwidth: float, max_lag: int) -> np.ndarray:
-    """Weights ``k(j / S)`` for lags ``j = 0..max_lag``; ``S = 0`` gives ``[1, 0, ...]``."""
+    """Weights ``k(j / S)`` for lags ``j = 0..max_lag``; ``S = 0`` gives ``[1, 0, ...]``.
+
+    Parameters
+    ----------
+    name : {"bartlett", "parzen", "qs"}
+        Kernel.
+    bandwidth : float
+        ``S >= 0`` [samples].
+    max_lag : int
+        Largest lag [samples].
+
+    Returns
+    -------
+    ndarray, shape (max_lag + 1,)
+    """
     j = np.arange(max_lag + 1, dtype=float)
     if bandwidth == 0.0:
         return (j == 0).astype(float)
@@ -99,7 +135,26 @@ def kernel_weights(name: str, bandwidth: float, max_lag: int) -> np.ndarray:
 
 
 def as_runs(scores, field: str = "scores") -> list[np.ndarray]:
-    """Scores as a list of finite 2-D float arrays with the same number of columns."""
+    """Scores as a list of finite 2-D float arrays with the same number of columns.
+
+    Parameters
+    ----------
+    scores : array_like or sequence of array_like
+        One array of shape (N, p) or (N,), or a list of them (one per independent run).
+    field : str
+        Name of the input in error messages.
+
+    Returns
+    -------
+    list of ndarray, shape (N_run, p) each
+        A 1-D array becomes one column.
+
+    Raises
+    ------
+    BikeoptInputError
+        For an empty list, a run with fewer than 2 samples or non-finite entries, or runs with
+        different numbers of columns.
+    """
     runs = [scores] if isinstance(scores, np.ndarray) else list(scores)
     if not runs:
         raise BikeoptInputError(field, scores, "an (N, p) array or a non-empty list of them")
@@ -120,7 +175,24 @@ def as_runs(scores, field: str = "scores") -> list[np.ndarray]:
 
 
 def max_lag_for(name: str, bandwidth: float, run_length: int) -> int:
-    """Largest lag with non-zero weight inside a run of ``run_length`` samples."""
+    """Largest lag with non-zero weight inside a run of ``run_length`` samples.
+
+    Parameters
+    ----------
+    name : {"bartlett", "parzen", "qs"}
+        Kernel.
+    bandwidth : float
+        ``S >= 0`` [samples].
+    run_length : int
+        Samples in the run.
+
+    Returns
+    -------
+    int
+        0 for ``S = 0``; ``run_length - 1`` for QS (every lag has weight); otherwise
+        ``ceil(S) - 1`` (Bartlett and Parzen vanish from ``|j| >= S``), at most
+        ``run_length - 1``.
+    """
     if bandwidth == 0.0:
         return 0
     if name == "qs":
@@ -189,7 +261,19 @@ def _lag_products(runs, j):
 
 
 def andrews_alpha(scores) -> tuple[float, float]:
-    """``(alpha(1), alpha(2))`` of Andrews (1991, eq. 6.4) on standardized scores."""
+    """``(alpha(1), alpha(2))`` of Andrews (1991, eq. 6.4) on standardized scores.
+
+    Parameters
+    ----------
+    scores : ndarray, shape (N, p), or list of them (one per independent run)
+        Per-sample scores; each column is divided by its root mean square first, and a
+        column that is zero throughout is dropped.
+
+    Returns
+    -------
+    alpha1, alpha2 : float
+        The AR(1) plug-in constants (module docstring); ``(0, 0)`` if every column is zero.
+    """
     runs = _standardized(as_runs(scores))
     if runs[0].shape[1] == 0:
         return 0.0, 0.0

@@ -52,7 +52,18 @@ class StartRecord:
 
 
 def start_box(cost: GrayBoxCost) -> tuple[np.ndarray, np.ndarray]:
-    """Each free gain's start box clipped to its bounds: where starts (and GA genes) live."""
+    """Each free gain's start box clipped to its bounds: where starts (and GA genes) live.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The cost; its ``free`` gains are the decision variables.
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (p,)
+        Finite; per free gain, in its unit (:data:`bikeopt.model.riders.GAIN_UNITS`).
+    """
     rider = cost.loop.rider
     lo, hi = [], []
     for g in cost.free:
@@ -83,9 +94,24 @@ def _stable(cost: GrayBoxCost, x) -> bool:
 def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 200):
     """Stable space-filling starts for the free gains.
 
+    Each round draws a Latin hypercube of ``n_starts`` points in :func:`start_box` and keeps
+    those whose closed loop is stable, until ``n_starts`` are kept or the rounds run out.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The cost; its ``free`` gains are the decision variables.
+    n_starts : int
+        Stable starts wanted.
+    seed : int
+        Seed of the hypercubes.
+    max_rounds : int
+        Hypercubes drawn at most.
+
     Returns
     -------
-    starts : ndarray, shape (n_starts, n_free)
+    starts : ndarray, shape (n_found, n_free)
+        ``n_found <= n_starts`` (fewer only when the rounds run out), in the order drawn.
     rejected : int
         Candidates set aside because their closed loop was unstable.
     """
@@ -107,7 +133,27 @@ def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 2
 
 def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=None
               ) -> StartRecord:
-    """One IPOPT solve from ``x0``, never raising: failures are recorded."""
+    """One IPOPT solve from ``x0``, never raising: failures are recorded.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The cost; its ``free`` gains are the decision variables.
+    index : int
+        Number of the start, stored in the record.
+    x0 : array_like, shape (p,)
+        Starting free gains.
+    lower, upper : array_like, shape (p,)
+        Bounds of the free gains (:func:`bounds`); the end point is clipped to them.
+    ipopt_options : dict, optional
+        Options overriding :func:`bikeopt.estimation.ipopt.solve`'s defaults.
+
+    Returns
+    -------
+    StartRecord
+        ``failed`` if IPOPT raised or did not succeed, ``unstable`` if it ended at gains with a
+        diverging or unstable loop, else ``converged``.
+    """
     objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
     t0 = time.perf_counter()
     try:
@@ -131,7 +177,18 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
 
 
 def bounds(cost: GrayBoxCost):
-    """Lower and upper bounds of the free gains (may be infinite)."""
+    """Lower and upper bounds of the free gains (may be infinite).
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The cost; its ``free`` gains are the decision variables.
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (p,)
+        Per free gain, in its unit (:data:`bikeopt.model.riders.GAIN_UNITS`).
+    """
     pairs = [cost.loop.rider.bounds_of(g) for g in cost.free]
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
@@ -146,8 +203,11 @@ def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, 
     Parameters
     ----------
     cost : GrayBoxCost
+        The cost; its ``free`` gains are the decision variables.
     n_starts : int
+        Starts to solve; a start that cannot be drawn is recorded as ``failed``.
     seed : int
+        Seed of the starts (:func:`draw_starts`).
     ipopt_options : dict, optional
         Options overriding :func:`bikeopt.estimation.ipopt.solve`'s defaults.
     progress : callable, optional

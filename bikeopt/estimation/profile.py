@@ -301,7 +301,29 @@ def profile_intervals(objective, theta_hat, lower, upper, cov, indices=None, **k
     """:func:`profile_interval` for several parameters (all by default), in order.
 
     Inner-solve failures are recorded in each result; only bad input raises (checked before
-    any solve).
+    any solve). The Hessian at ``theta_hat`` is computed once and shared.
+
+    Parameters
+    ----------
+    objective : object
+        ``value``, ``gradient`` and ``hessian`` of the full parameter vector (for instance a
+        ``GrayBoxCost``).
+    theta_hat : array_like, shape (p,)
+        The estimate (a minimum of ``objective`` within the bounds).
+    lower, upper : array_like, shape (p,)
+        Bounds of every parameter.
+    cov : array_like, shape (p, p)
+        Covariance whose Wald intervals calibrate the thresholds.
+    indices : sequence of int, optional
+        Parameters to profile (default: all, in order).
+    **kwargs
+        The other options of :func:`profile_interval` (``z``, ``hessian``, ``delta``,
+        ``step``, ``max_steps``, ``ipopt_options``).
+
+    Returns
+    -------
+    tuple of ProfileInterval
+        One per index, in the order of ``indices``.
     """
     theta, lo, hi, C = _check(theta_hat, lower, upper, cov)
     idx = range(theta.size) if indices is None else [int(i) for i in indices]

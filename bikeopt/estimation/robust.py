@@ -98,6 +98,18 @@ class HACCovariance:
 
         The normal ``z``, or with ``fixed_b`` the fixed-b value of :func:`fixed_b_critical_value`
         for this kernel, bandwidth and these run lengths.
+
+        Parameters
+        ----------
+        level : float
+            Two-sided coverage in (0, 1), e.g. 0.95.
+        fixed_b : bool
+            Use the fixed-b critical value (slower: simulated, about 10000 draws) instead
+            of the normal one.
+
+        Returns
+        -------
+        float
         """
         if fixed_b:
             return fixed_b_critical_value(self.run_lengths, self.kernel, self.bandwidth, level)
@@ -105,15 +117,40 @@ class HACCovariance:
 
     def interval(self, theta, level: float = 0.95, fixed_b: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """Wald interval ``theta +- c std`` (arrays of shape (p,)), ``c`` as
-        :meth:`critical_value`."""
+        """Wald interval ``theta +- c std``, ``c`` from :meth:`critical_value`.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            The estimates [parameter units].
+        level : float
+            Two-sided coverage in (0, 1), e.g. 0.95.
+        fixed_b : bool
+            Use the fixed-b critical value (slower: simulated, about 10000 draws) instead
+            of the normal one.
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (p,)
+            NaN for parameters at a bound.
+        """
         theta = np.asarray(theta, dtype=float)
         half = self.critical_value(level, fixed_b) * self.std
         return theta - half, theta + half
 
 
 def normal_critical_value(level: float) -> float:
-    """``z`` with ``P(|Z| <= z) = level``."""
+    """``z`` with ``P(|Z| <= z) = level`` for a standard normal ``Z``.
+
+    Parameters
+    ----------
+    level : float
+        Two-sided coverage in (0, 1), e.g. 0.95 (``z = 1.96``).
+
+    Returns
+    -------
+    float
+    """
     if not 0.0 < level < 1.0:
         raise BikeoptInputError("level", level, "a coverage in (0, 1)")
     return float(stats.norm.ppf(0.5 + 0.5 * level))
