@@ -1,4 +1,10 @@
-"""Markdown of the reproduction report: our numbers beside the thesis's, and why they differ."""
+"""Markdown of the reproduction report: our numbers beside the thesis's, and why they differ.
+
+Each ``*_section`` returns the Markdown lines of one section, the last one empty. Arguments:
+``p`` the reproduction's ``Plan``; ``found`` problem file stem -> ``[(task, FitResult)]`` of its
+valid stored fits (:func:`.reproduction.collect`); ``part`` a ``Part``; ``rows`` its ``found``
+entry; ``truths`` per row the generating rider's gains (None without a ``truth.json``).
+"""
 
 from __future__ import annotations
 
@@ -68,6 +74,15 @@ WHY = {
 
 
 def fmt(v, scale=1.0, digits=2) -> str:
+    """A table cell: ``v * scale`` with ``digits`` decimals; ``-`` for None, NaN or infinities.
+
+    Parameters
+    ----------
+    v : float or None
+    scale : float
+        Factor applied first (1e4: a CV in units of 1e-4).
+    digits : int
+    """
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
     return f"{v * scale:.{digits}f}"
@@ -90,7 +105,16 @@ def _by_speed(rows) -> dict:
 
 
 def lateral_section(part, table, rows, truths) -> list[str]:
-    """Tables 3.2-3.4: one sub-table per model condition."""
+    """Tables 3.2-3.4: one sub-table per model condition.
+
+    Parameters
+    ----------
+    part : Part
+    table : dict
+        The published table, ``condition -> speed -> {"value", "cv", "vaf"}``.
+    rows : list of (Task, FitResult)
+    truths : list of (dict or None)
+    """
     lines = [f"## Table {part.table}: {part.title}", ""]
     paired = defaultdict(list)
     for (_, r), truth in zip(rows, truths, strict=True):
@@ -105,6 +129,14 @@ def lateral_section(part, table, rows, truths) -> list[str]:
 
 
 def d1_section(part, rows, truths) -> list[str]:
+    """Table D.1 (VDROP without steer-rate feedback) beside the thesis's.
+
+    Parameters
+    ----------
+    part : Part
+    rows : list of (Task, FitResult)
+    truths : list of (dict or None)
+    """
     lines = [f"## Table {part.table}: {part.title}", "", "Haptics on, with T_delta feedback, "
              "K_deltadot fixed at 0.", ""]
     ours = _by_speed([(r, t) for (_, r), t in zip(rows, truths, strict=True)])
@@ -169,6 +201,13 @@ def _differences(published: dict, ours: dict, with_truth: bool) -> list[str]:
 
 
 def table_3_1_section(rows_3_1) -> list[str]:
+    """Table 3.1 (VDROP validation VAFs) beside the thesis's, rows paired by speed order.
+
+    Parameters
+    ----------
+    rows_3_1 : list of dict
+        Per speed ``speed`` [m/s], ``vaf`` [%] and ``data`` (:func:`.reproduction.table_3_1`).
+    """
     lines = ["## Table 3.1: VDROP validation", "",
              "Training estimates (Table 3.4, haptics on with T_delta feedback) simulated "
              "against the non-parametric outputs of the validation subset's median rider; no "
@@ -196,6 +235,14 @@ def table_3_1_section(rows_3_1) -> list[str]:
 
 
 def table_4_1_section(part, rows, truths) -> list[str]:
+    """Table 4.1: mean (sd) of the gains over the riders fitted per speed (converged fits).
+
+    Parameters
+    ----------
+    part : Part
+    rows : list of (Task, FitResult)
+    truths : list of (dict or None)
+    """
     lines = [f"## Table {part.table}: {part.title}", "",
              "Mean (standard deviation, n - 1) of the gains over the riders fitted at each "
              "speed; truth: the same over the gains that generated the fitted runs.", ""]
@@ -241,6 +288,13 @@ def _mean_sd(values) -> str:
 
 
 def status_section(p, found) -> list[str]:
+    """Fits stored and tasks planned per part, and the fits still missing.
+
+    Parameters
+    ----------
+    p : Plan
+    found : dict
+    """
     lines = ["## Status", "", "| table | problem file | fits stored | tasks |", "|---|---|---|---|"]
     missing = []
     for part in p.parts:
@@ -255,6 +309,13 @@ def status_section(p, found) -> list[str]:
 
 
 def data_section(generators) -> list[str]:
+    """The synthetic datasets behind the fits and their generator settings.
+
+    Parameters
+    ----------
+    generators : dict
+        Dataset name -> settings (:func:`.reproduction.generator_settings`).
+    """
     lines = ["## Data", ""]
     for name, s in sorted(generators.items()):
         lines.append(f"- `{name}`: {s.get('riders')} synthetic {s.get('kind')} riders, "
@@ -266,6 +327,14 @@ def data_section(generators) -> list[str]:
 
 
 def figures_section(p, found) -> list[str]:
+    """Links to each part's summary figures (the first one shown) and its per-fit figures.
+
+    Parameters
+    ----------
+    p : Plan
+    found : dict
+        Unused (the figures are found in each part's ``figures/`` folder).
+    """
     lines = ["## Figures", ""]
     for part in p.parts:
         folder = p.folder(part) / "figures"
@@ -284,7 +353,21 @@ def figures_section(p, found) -> list[str]:
 
 
 def render(p, found, truths, rows_3_1, generators, summary=None) -> str:
-    """The whole report."""
+    """The whole report as Markdown text, ending with a newline.
+
+    Parameters
+    ----------
+    p : Plan
+    found : dict
+    truths : dict
+        Stem -> the ``truths`` of that part's ``found`` entry.
+    rows_3_1 : list of dict
+        As for :func:`table_3_1_section`.
+    generators : dict
+        As for :func:`data_section`.
+    summary : BatchSummary, optional
+        The batch just run, if any (its first line is quoted).
+    """
     versions = {}
     for rows in found.values():
         for _, r in rows[:1]:

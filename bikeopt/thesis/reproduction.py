@@ -32,7 +32,17 @@ from bikeopt.thesis.report import render
 
 @dataclass(frozen=True)
 class Part:
-    """One thesis table and the problem file that reproduces it."""
+    """One thesis table and the problem file that reproduces it.
+
+    Attributes
+    ----------
+    table : str
+        The thesis's table number, e.g. ``"3.4"`` or ``"D.1"``.
+    stem : str
+        Stem of the problem file in ``problems/``; also the part's output folder.
+    title : str
+        Heading of the table in the report.
+    """
 
     table: str
     stem: str
@@ -69,9 +79,32 @@ class Plan:
     out: Path
 
     def tasks_of(self, part: Part) -> list:
+        """The tasks of one part (those expanded from its problem file).
+
+        Parameters
+        ----------
+        part : Part
+            One of :attr:`parts`.
+
+        Returns
+        -------
+        list of Task
+            In plan order.
+        """
         return [t for t in self.tasks if Path(t.source).stem == part.stem]
 
     def folder(self, part: Part) -> Path:
+        """Output folder of one part: ``OUT/<stem>``.
+
+        Parameters
+        ----------
+        part : Part
+            One of :attr:`parts`.
+
+        Returns
+        -------
+        Path
+        """
         return self.out / part.stem
 
 
@@ -128,6 +161,7 @@ def collect(p: Plan) -> dict:
     Parameters
     ----------
     p : Plan
+        The reproduction (:func:`plan`).
 
     Returns
     -------
@@ -151,7 +185,27 @@ def collect(p: Plan) -> dict:
 
 def run(p: Plan, spec: ExecutorSpec | None = None, resume: bool = True, progress: bool = True,
         figures: bool = True, log=sys.stderr):
-    """Fit every task of ``p`` (one batch) and write each part's tables and figures."""
+    """Fit every task of ``p`` (one batch) and write each part's tables and figures.
+
+    Parameters
+    ----------
+    p : Plan
+        The reproduction (:func:`plan`).
+    spec : ExecutorSpec, optional
+        Where the tasks run (default: local processes on every core).
+    resume : bool
+        Keep valid stored fits and fit only the others.
+    progress : bool
+        Show a progress bar (on ``log``).
+    figures : bool
+        Draw each part's summary figures.
+    log : file
+        Where the batch reports stored files it fits again, and its progress bar.
+
+    Returns
+    -------
+    BatchSummary
+    """
     summary = run_batch(list(p.tasks), p.outs, spec, resume=resume, progress=progress, log=log)
     for part, rows in collect(p).items():
         if rows:
@@ -163,8 +217,8 @@ def validation_vafs(problem, estimates: dict) -> dict:
     """Table 3.1 for one speed: VAFs of the training estimates on the validation subset.
 
     The cost of ``problem`` is built on the validation subset's median rider (its
-    non-parametric outputs, ``DataSpec(subset="validation")``) and its outputs are simulated at
-    the training estimates; no fitting.
+    non-parametric outputs: the problem's experiment with ``subset="validation"``) and its
+    outputs are simulated at the training estimates; no fitting.
 
     Parameters
     ----------
@@ -192,7 +246,23 @@ def validation_vafs(problem, estimates: dict) -> dict:
 
 
 def table_3_1(p: Plan, found: dict) -> list[dict]:
-    """Rows of Table 3.1 from the stored VDROP fits (haptics on with torque feedback)."""
+    """Rows of Table 3.1 from the stored VDROP fits (haptics on with torque feedback).
+
+    The rows are also written to ``OUT/table_3_1.json``.
+
+    Parameters
+    ----------
+    p : Plan
+        The reproduction (:func:`plan`).
+    found : dict
+        Stored fits by problem file stem (:func:`collect`).
+
+    Returns
+    -------
+    list of dict
+        Per converged haptics-on fit of ``vdrop_lateral``: ``speed`` [m/s] and the entries of
+        :func:`validation_vafs`.
+    """
     rows = []
     for task, result in found.get("vdrop_lateral", []):
         if task.problem.condition != "haptics-on" or not result.succeeded:
@@ -256,6 +326,20 @@ def estimate(p: Plan, found: dict, workers: int) -> list[str]:
 
     Fits of the same model and condition are assumed to take as long as the stored ones
     (mean worker wall time); parts with no stored fit of that model are not estimated.
+
+    Parameters
+    ----------
+    p : Plan
+        The reproduction (:func:`plan`).
+    found : dict
+        Stored fits by problem file stem (:func:`collect`).
+    workers : int
+        Worker processes the remaining fits will share.
+
+    Returns
+    -------
+    list of str
+        One line per part, then the total estimate.
     """
     seconds = defaultdict(list)
     for rows in found.values():
@@ -291,7 +375,24 @@ def estimate(p: Plan, found: dict, workers: int) -> list[str]:
 
 
 def write_report(p: Plan, found: dict, rows_3_1: list, summary=None) -> Path:
-    """Write ``OUT/report.md`` (see :mod:`bikeopt.thesis.report`)."""
+    """Write ``OUT/report.md`` (see :mod:`bikeopt.thesis.report`).
+
+    Parameters
+    ----------
+    p : Plan
+        The reproduction (:func:`plan`).
+    found : dict
+        Stored fits by problem file stem (:func:`collect`).
+    rows_3_1 : list of dict
+        From :func:`table_3_1`.
+    summary : BatchSummary, optional
+        The batch just run, if any.
+
+    Returns
+    -------
+    Path
+        The report.
+    """
     truths = {part.stem: [truth_of(r) for _, r in found.get(part.stem, [])] for part in p.parts}
     text = render(p, found, truths, rows_3_1, generator_settings(found), summary)
     return durable_write(p.out / "report.md", text.encode())
