@@ -2,17 +2,15 @@
 
 An *experiment* is what a problem is fitted to, apart from the estimator (parmest's ``Experiment``):
 
-- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run is turned into FIRs, the IRFs
-  are filtered at 10 Hz, the median rider of a subset is found, and its IRFs are convolved with
-  each of its runs' measured disturbance (``rider="median"``); or a named rider's own IRFs are
-  convolved with its runs' disturbance (chapter 4's individual fits).
+- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run's FIRs, filtered at 10 Hz;
+  the IRFs of a subset's median rider (``rider="median"``) or of a named rider (chapter 4's
+  individual fits), convolved with each of that rider's runs' measured disturbance.
 - :class:`MeasuredSignals`: the measured signals of the same runs, resampled to the fit's rate.
 - :class:`GivenRuns`: runs already in memory (simulations, tests, bootstrap replicates).
 
-Preparing an experiment (:meth:`Experiment.prepare`) locates the dataset, computes its content
-digest and obtains its FIR results from the cache (:func:`bikeopt.nonparametric.fir_results`)
-or from a ``bikeopt fir`` folder; the resulting :class:`DataProducts` travel with a batch's
-tasks, so a worker reads only the small files it needs.
+Preparing (:meth:`Experiment.prepare`) locates the dataset, digests its content and obtains its
+FIR results (from the cache, :func:`bikeopt.nonparametric.fir_results`, or a ``bikeopt fir``
+folder); the :class:`DataProducts` travel with a batch's tasks: a worker reads only what it needs.
 """
 
 from __future__ import annotations
