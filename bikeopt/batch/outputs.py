@@ -61,10 +61,12 @@ def fit_lines(results) -> list[str]:
     Parameters
     ----------
     results : sequence of FitResult
+        Finished fits.
 
     Returns
     -------
     list of str
+        Printable lines.
     """
     lines = []
     for r in results:

@@ -1,19 +1,16 @@
 """The data of a gray-box fit, as objects: which runs, which signals, prepared once.
 
-An *experiment* says what a problem is fitted to (pyomo parmest's ``Experiment``, kept apart
-from the estimator):
+An *experiment* is what a problem is fitted to, apart from the estimator (parmest's ``Experiment``):
 
-- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run is turned into FIRs, the IRFs
-  are filtered at 10 Hz, the median rider of a subset is found, and its IRFs are convolved with
-  each of its runs' measured disturbance (``rider="median"``); or a named rider's own IRFs are
-  convolved with its runs' disturbance (chapter 4's individual fits).
+- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run's FIRs, filtered at 10 Hz;
+  the IRFs of a subset's median rider (``rider="median"``) or of a named rider (chapter 4's
+  individual fits), convolved with each of that rider's runs' measured disturbance.
 - :class:`MeasuredSignals`: the measured signals of the same runs, resampled to the fit's rate.
 - :class:`GivenRuns`: runs already in memory (simulations, tests, bootstrap replicates).
 
-Preparing an experiment (:meth:`Experiment.prepare`) locates the dataset, computes its content
-digest and obtains its FIR results from the cache (:func:`bikeopt.nonparametric.fir_results`)
-or from a ``bikeopt fir`` folder; the resulting :class:`DataProducts` travel with a batch's
-tasks, so a worker reads only the small files it needs.
+Preparing (:meth:`Experiment.prepare`) locates the dataset, digests its content and obtains its
+FIR results (from the cache, :func:`bikeopt.nonparametric.fir_results`, or a ``bikeopt fir``
+folder); the :class:`DataProducts` travel with a batch's tasks: a worker reads only what it needs.
 """
 
 from __future__ import annotations
@@ -92,11 +89,9 @@ class Experiment:
         ``default:lateral``, ``default:steering`` or a dataset folder.
     subset : {"train", "validation"}
     condition : {"haptics-on", "haptics-off"}
-        Condition of the *data* (the thesis fits all three model conditions to haptics-on
-        data).
+        Condition of the *data* (the thesis fits all three model conditions to haptics-on data).
     rider : str
-        ``median``: the subset's median rider (thesis 3.2 step 3); or a rider name (that
-        rider's runs, whatever its subset).
+        ``median`` (the subset's median rider, thesis 3.2 step 3) or a rider name (in any subset).
     fir : str or None
         Folder written by ``bikeopt fir`` to use; default: computed once into the cache.
     """
@@ -275,7 +270,13 @@ def recorded_run(products: DataProducts, run_id: str):
 
 @dataclass(frozen=True)
 class NonparametricOutputs(Experiment):
-    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate."""
+    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate.
+
+    Attributes
+    ----------
+    dataset, subset, condition, rider, fir
+        As for :class:`Experiment`.
+    """
 
     SOURCE: ClassVar[str] = "nonparametric"
 
@@ -300,7 +301,13 @@ class NonparametricOutputs(Experiment):
 
 @dataclass(frozen=True)
 class MeasuredSignals(Experiment):
-    """The measured signals of the same runs, resampled to the fit's rate."""
+    """The measured signals of the same runs, resampled to the fit's rate.
+
+    Attributes
+    ----------
+    dataset, subset, condition, rider, fir
+        As for :class:`Experiment`.
+    """
 
     SOURCE: ClassVar[str] = "measured"
 
@@ -362,10 +369,8 @@ class GivenRuns:
 
         Parameters
         ----------
-        speed : float
-            Unused (the runs are the problem's).
-        channels : sequence of str
-            Unused.
+        speed, channels
+            Unused (the runs are the problem's; see :meth:`Experiment.load`).
         products : None
         rate : float
             [Hz].
