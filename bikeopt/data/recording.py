@@ -28,6 +28,7 @@ from bikeopt.model import bicycle as bicycles
 from bikeopt.model import riders
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.plant import continuous_plant, zoh
+from bikeopt.model.ridermodel import RiderModel
 
 DT = 0.005
 """Simulation step [s] of the rider models."""
@@ -54,7 +55,7 @@ def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
     return bicycles.plant(condition if kind == "lateral" else "steering")
 
 
-def rider_model(kind: str) -> riders.RiderModel:
+def rider_model(kind: str) -> RiderModel:
     """The rider model of a synthetic run.
 
     VDROP with a haptics-on internal model in both lateral conditions (the rider does not
@@ -84,7 +85,7 @@ class Loop:
     closed_loop : ClosedLoop
         Plant and rider model at the run's speed, ``dt = 5`` ms.
     gains : dict
-        Gain name -> value (units of :data:`bikeopt.model.riders.GAIN_UNITS`).
+        Gain name -> value (units of :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
     spectral_radius : float
         Largest eigenvalue magnitude of the closed-loop map at ``gains`` [-].
     """

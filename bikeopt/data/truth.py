@@ -42,7 +42,7 @@ def truth_gains(dataset: Dataset, run_id: str) -> dict[str, float]:
     Returns
     -------
     dict of str -> float
-        Gain name -> value, in the units of :data:`bikeopt.model.riders.GAIN_UNITS`.
+        Gain name -> value, in the units of :data:`bikeopt.model.ridermodel.GAIN_UNITS`.
 
     Raises
     ------

@@ -15,11 +15,11 @@ from bikeopt.estimation.cost import (
 from bikeopt.estimation.experiment import (
     DataProducts,
     Experiment,
-    GivenRuns,
     MeasuredSignals,
     NonparametricOutputs,
 )
 from bikeopt.estimation.fit import fit
+from bikeopt.estimation.given import GivenRuns
 from bikeopt.estimation.problem import ESTIMATORS, IdentificationProblem
 from bikeopt.estimation.problemfile import ProblemFile, load_problem, load_problem_file
 from bikeopt.estimation.result import FitResult

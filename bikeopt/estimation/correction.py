@@ -11,7 +11,8 @@ estimate the fit would return on the pipeline replayed without noise from gains 
 the classical bootstrap bias correction; iterating it inverts the bias map when the bias
 depends on the gains). Near the solution ``theta_hat - theta* ~ D (theta - theta*)`` with
 ``D = dg/dtheta``, so the corrected covariance is ``D^-1 C D^-T`` (``C`` the estimate's).
-``D`` comes from forward differences of ``g``, each a warm-started refit.
+Each ``g`` is a few exact Newton steps from ``theta_hat`` on the replayed cost
+(:meth:`Replay.newton`); ``D`` comes from the implicit function theorem.
 """
 
 from __future__ import annotations
@@ -21,9 +22,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
-
-STEP = 1e-3
-"""Relative step of the finite differences of ``g`` (of ``max(|theta|, 1)``)."""
 
 
 @dataclass(frozen=True)
@@ -69,8 +67,8 @@ class BiasCorrection:
                 "failures": list(self.failures)}
 
 
-def correct(replay, theta_hat, cov, lower, upper, iterations: int = 6, rtol: float = 1e-4,
-            ipopt_options=None) -> BiasCorrection:
+def correct(replay, theta_hat, cov, lower, upper, at_bound=None, iterations: int = 8,
+            rtol: float = 1e-4) -> BiasCorrection:
     """Correct ``theta_hat`` for the bias of the estimator ``replay`` replays.
 
     Parameters
@@ -83,12 +81,12 @@ def correct(replay, theta_hat, cov, lower, upper, iterations: int = 6, rtol: flo
         Its covariance (the sandwich); NaN rows for gains at a bound are allowed.
     lower, upper : array_like, shape (p,)
         Bounds of the gains (the corrected estimate stays inside).
+    at_bound : array_like of bool, shape (p,), optional
+        Gains at a bound: they keep their estimate and are left out of ``D``.
     iterations : int
         Fixed-point steps at most.
     rtol : float
         Stop when a step moves every gain by less than ``rtol * max(|theta|, 1)``.
-    ipopt_options : dict, optional
-        For the refits.
 
     Returns
     -------
@@ -98,42 +96,35 @@ def correct(replay, theta_hat, cov, lower, upper, iterations: int = 6, rtol: flo
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     if iterations < 1:
         raise BikeoptInputError("iterations", iterations, "at least 1")
+    fixed = (np.zeros(theta_hat.size, bool) if at_bound is None
+             else np.asarray(at_bound, dtype=bool))
     failures = []
 
-    def g(theta, x0):
-        rec = replay.refit(replay.records(theta), x0, ipopt_options)
-        if rec.status != "converged":
-            failures.append(f"refit at {np.round(theta, 6).tolist()}: {rec.reason}")
-            return None
-        return np.array(rec.x)
+    def g(theta):
+        x, cost = replay.newton(replay.records(theta), theta_hat, fixed)
+        if x is None:
+            failures.append(f"replay at {np.round(theta, 6).tolist()} did not converge")
+        return x, cost
 
     scale = np.maximum(np.abs(theta_hat), 1.0)
     theta, history, converged = theta_hat.copy(), [tuple(theta_hat)], False
+    image, cost = None, None
     for _ in range(iterations):
-        image = g(theta, theta_hat)
+        image, cost = g(theta)
         if image is None:
             break
-        new = np.clip(theta + (theta_hat - image), lower, upper)
+        new = np.where(fixed, theta_hat, np.clip(theta + (theta_hat - image), lower, upper))
         history.append(tuple(new))
         moved = np.max(np.abs(new - theta) / scale)
         theta = new
         if moved < rtol:
             converged = True
             break
-    base = g(theta, theta_hat)
     p = theta.size
-    D = np.full((p, p), np.nan)
-    if base is not None:
-        for j in range(p):
-            h = STEP * scale[j] * (1.0 if theta[j] + STEP * scale[j] <= upper[j] else -1.0)
-            step = theta.copy()
-            step[j] += h
-            moved = g(step, base)
-            if moved is not None:
-                D[:, j] = (moved - base) / h
-    bias = (base - theta) if base is not None else np.full(p, np.nan)
+    bias = (image - theta) if image is not None else np.full(p, np.nan)
+    D = _jacobian(cost, image, theta) if image is not None else np.full((p, p), np.nan)
     C = np.asarray(cov, dtype=float)
-    good = np.isfinite(np.diag(C)) & np.all(np.isfinite(D), axis=0)
+    good = ~fixed & np.isfinite(np.diag(C)) & np.all(np.isfinite(D), axis=0)
     cov_star = np.full((p, p), np.nan)
     if good.any():
         Di = np.linalg.inv(D[np.ix_(good, good)])
@@ -142,3 +133,28 @@ def correct(replay, theta_hat, cov, lower, upper, iterations: int = 6, rtol: flo
                           bias=bias, jacobian=D, cov=cov_star, iterations=len(history) - 1,
                           converged=converged, history=tuple(history),
                           failures=tuple(failures))
+
+
+def _jacobian(cost, phi, theta) -> np.ndarray:
+    """``dg/dtheta`` by the implicit function theorem, the targets taken as model outputs.
+
+    ``g(theta) = argmin_phi V(phi; t(theta))`` with fit terms ``w (yhat(phi) - t)^2 / s^2``, so
+    ``dg/dtheta = H^-1 (2/N) sum_c (w_c / s_c^2) J_c(phi)' dt_c/dtheta``; with ``t(theta)`` the
+    model's own outputs at ``theta``, ``dt/dtheta = J(theta)``. The non-parametric step's own
+    distortion of the targets is left out of the derivative (it moves the targets by a few
+    percent; its derivative changes ``D`` by as much).
+    """
+    H = cost.hessian(phi)
+    fit_terms = [k for k, t in enumerate(cost.terms) if t.kind == "fit"]
+    cross = np.zeros_like(H)
+    K_phi, K_theta = cost.full_gains(phi), cost.full_gains(theta)
+    cols = [cost._col[k] for k in fit_terms]
+    for i, out_phi in enumerate(cost.outputs(phi)):
+        out_theta = cost.loop.run(cost._inputs[i], K_theta)
+        J_phi = cost.loop.gain_sensitivities(out_phi, K_phi, cols)[:, :, cost._idx]
+        J_theta = cost.loop.gain_sensitivities(out_theta, K_theta, cols)[:, :, cost._idx]
+        for n, k in enumerate(fit_terms):
+            t = cost.terms[k]
+            cross += (2.0 * t.weight / t.scale**2 / cost.n_samples
+                      * J_phi[:, n, :].T @ J_theta[:, n, :])
+    return np.linalg.solve(H, cross)

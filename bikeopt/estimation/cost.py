@@ -185,7 +185,7 @@ class GrayBoxCost:
         ----------
         theta : array_like, shape (p,)
             Free gains, in the order of :attr:`free` (units of
-            :data:`bikeopt.model.riders.GAIN_UNITS`).
+            :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
 
         Returns
         -------
@@ -227,7 +227,7 @@ class GrayBoxCost:
         ----------
         theta : array_like, shape (p,)
             Free gains, in the order of :attr:`free` (units of
-            :data:`bikeopt.model.riders.GAIN_UNITS`).
+            :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
 
         Returns
         -------
@@ -253,7 +253,7 @@ class GrayBoxCost:
         ----------
         theta : array_like, shape (p,)
             Free gains, in the order of :attr:`free` (units of
-            :data:`bikeopt.model.riders.GAIN_UNITS`).
+            :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
 
         Returns
         -------
@@ -308,7 +308,7 @@ class GrayBoxCost:
         ----------
         theta : array_like, shape (p,)
             Free gains, in the order of :attr:`free` (units of
-            :data:`bikeopt.model.riders.GAIN_UNITS`).
+            :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
 
         Returns
         -------
@@ -362,7 +362,7 @@ class GrayBoxCost:
         ----------
         theta : array_like, shape (p,)
             Free gains, in the order of :attr:`free` (units of
-            :data:`bikeopt.model.riders.GAIN_UNITS`).
+            :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
 
         Returns
         -------

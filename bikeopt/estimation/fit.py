@@ -118,7 +118,7 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     chosen = methods[settings.interval]
     fix = None
     if replay is not None:
-        fix = correct(replay, theta, methods["sandwich"].cov, lower, upper)
+        fix = correct(replay, theta, methods["sandwich"].cov, lower, upper, bound)
         if settings.interval == "sandwich":
             chosen = intervals.corrected(methods["sandwich"], fix, lower, upper)
         methods["sandwich-corrected"] = intervals.corrected(methods["sandwich"], fix, lower,

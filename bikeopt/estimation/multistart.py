@@ -62,7 +62,7 @@ def start_box(cost: GrayBoxCost) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     lower, upper : ndarray, shape (p,)
-        Finite; per free gain, in its unit (:data:`bikeopt.model.riders.GAIN_UNITS`).
+        Finite; per free gain, in its unit (:data:`bikeopt.model.ridermodel.GAIN_UNITS`).
     """
     rider = cost.loop.rider
     lo, hi = [], []
@@ -187,7 +187,7 @@ def bounds(cost: GrayBoxCost):
     Returns
     -------
     lower, upper : ndarray, shape (p,)
-        Per free gain, in its unit (:data:`bikeopt.model.riders.GAIN_UNITS`).
+        Per free gain, in its unit (:data:`bikeopt.model.ridermodel.GAIN_UNITS`).
     """
     pairs = [cost.loop.rider.bounds_of(g) for g in cost.free]
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])

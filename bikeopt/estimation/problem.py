@@ -20,15 +20,15 @@ from bikeopt.errors import BikeoptInputError, require_positive
 from bikeopt.estimation.cost import CostTerm, GrayBoxCost
 from bikeopt.estimation.experiment import (
     Experiment,
-    GivenRuns,
     MeasuredSignals,
     NonparametricOutputs,
     experiment_from_dict,
 )
+from bikeopt.estimation.given import GivenRuns
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model.bicycle import BicycleModel
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
-from bikeopt.model.riders import RiderModel
+from bikeopt.model.ridermodel import RiderModel
 
 ESTIMATORS = {
     "thesis": "effort-regularised output error on the non-parametric outputs "

@@ -203,3 +203,52 @@ class Replay:
         cost = self.cost(records)
         lower, upper = bounds(cost)
         return run_start(cost, 0, np.clip(x0, lower, upper), lower, upper, ipopt_options)
+
+    def newton(self, records, x0, fixed=None, steps: int = 6, rtol: float = 1e-10):
+        """Minimise the replayed cost by Newton steps from a nearby ``x0``.
+
+        For replays close to the fitted data (bias correction) a few exact Newton steps reach
+        the minimum that IPOPT would, at a fraction of its cost. Gains in ``fixed`` (at a
+        bound) stay where they are; a step that does not lower the cost is halved.
+
+        Parameters
+        ----------
+        records : list of dict
+        x0 : array_like, shape (p,)
+        fixed : array_like of bool, shape (p,), optional
+        steps : int
+            Newton steps at most.
+        rtol : float
+            Stop when a step is below ``rtol * max(|x|, 1)``.
+
+        Returns
+        -------
+        x : ndarray, shape (p,) or None
+            None when no step lowered the cost or the loop diverged.
+        cost : GrayBoxCost
+            The replayed cost.
+        """
+        cost = self.cost(records)
+        lower, upper = bounds(cost)
+        x = np.clip(np.asarray(x0, dtype=float), lower, upper)
+        free = ~np.asarray(fixed, dtype=bool) if fixed is not None else np.ones(x.size, bool)
+        value = cost.value(x)
+        for _ in range(steps):
+            g, H = cost.gradient(x)[free], cost.hessian(x)[np.ix_(free, free)]
+            if not (np.isfinite(value) and np.all(np.isfinite(H))):
+                return None, cost
+            delta = np.zeros(x.size)
+            delta[free] = -np.linalg.solve(H, g)
+            for _ in range(20):
+                trial = np.clip(x + delta, lower, upper)
+                new = cost.value(trial)
+                if np.isfinite(new) and new <= value:
+                    break
+                delta /= 2.0
+            else:
+                return None, cost
+            moved = np.max(np.abs(trial - x) / np.maximum(np.abs(x), 1.0))
+            x, value = trial, new
+            if moved < rtol:
+                break
+        return x, cost

@@ -28,7 +28,7 @@ from bikeopt.model.bicycle import BicycleModel
 from bikeopt.model.delays import CHANNEL_UNITS
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.plant import discrete_plant
-from bikeopt.model.riders import RiderModel
+from bikeopt.model.ridermodel import RiderModel
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,8 +7,9 @@ Modules: :mod:`~bikeopt.model.parameters` (the 25 benchmark parameters, extra bo
 :mod:`~bikeopt.model.bicycle` (canonical matrices, presets, conditions),
 :mod:`~bikeopt.model.eigen` (eigenvalues against speed), :mod:`~bikeopt.model.neuromuscular`
 (eq. 3.10-3.11), :mod:`~bikeopt.model.plant` (the combined plant and its discretization),
-:mod:`~bikeopt.model.delays` (sensory channels and delays), :mod:`~bikeopt.model.riders` (rider
-models with named gains, bounds and start boxes).
+:mod:`~bikeopt.model.delays` (sensory channels and delays), :mod:`~bikeopt.model.ridermodel`
+(the rider model type: named gains, bounds, start boxes), :mod:`~bikeopt.model.riders` (the
+thesis's five rider models).
 """
 
 from bikeopt.model.bicycle import (
@@ -24,8 +25,8 @@ from bikeopt.model.delays import DelaySet
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.parameters import BenchmarkParameters, RigidBody, meijaard2007
 from bikeopt.model.plant import DiscretePlant, continuous_plant, discrete_plant
+from bikeopt.model.ridermodel import RiderModel
 from bikeopt.model.riders import (
-    RiderModel,
     cocontraction,
     dop,
     variable_delay,

@@ -18,7 +18,7 @@ from bikeopt.estimation.cost import effort_term, fit_term
 from bikeopt.estimation.experiment import NonparametricOutputs
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.model import bicycle
-from bikeopt.model.riders import RiderModel
+from bikeopt.model.ridermodel import RiderModel
 from bikeopt.thesis.published import MODEL_CONDITIONS, lateral_gains, table_4_1
 
 DESCRIPTIONS = {

@@ -1,0 +1,130 @@
+"""Run a parametric bootstrap on the batch executors, resumably.
+
+The replicates of :mod:`bikeopt.estimation.bootstrap` are split into chunks, one task each, on
+the same executors as fits (local processes or a Dask cluster). Each finished chunk is written
+atomically to ``OUT/replicates/chunk_<k>.json`` with the digest of the bootstrap's
+specification; a rerun keeps the chunks of the same specification and computes the rest, so a
+bootstrap killed at any moment loses only the chunks in flight. ``OUT/bootstrap.json`` holds the
+specification (fit, noise levels, seed), every replicate and the summary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from concurrent.futures import FIRST_COMPLETED, wait
+from pathlib import Path
+
+import numpy as np
+
+from bikeopt.batch.executors import ExecutorSpec, open_pool
+from bikeopt.batch.store import durable_write
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.bootstrap import BootstrapSpec, replicates, summarize
+from bikeopt.estimation.experiment import Experiment
+from bikeopt.estimation.noise import estimate_noise
+from bikeopt.estimation.replay import Replay
+from bikeopt.estimation.result import FitResult, clean, versions
+
+
+def _digest(result: FitResult, noise, seed: int) -> str:
+    text = json.dumps(clean({"problem": result.problem.to_dict(), "estimate": result.estimates,
+                             "noise": noise.to_dict(), "seed": seed}), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0,
+                  spec: ExecutorSpec | None = None, chunk: int = 10, resume: bool = True,
+                  log=None) -> dict:
+    """The parametric bootstrap of ``result``, written to ``out``.
+
+    Parameters
+    ----------
+    result : FitResult
+        A fit to a dataset (its problem's data an :class:`Experiment`).
+    out : str or Path
+        Output folder.
+    replicates_n : int
+        Replicates (200 give percentile intervals whose ends move by a few percent of the
+        interval between seeds).
+    seed : int
+    spec : ExecutorSpec, optional
+        Where the chunks run (default every local core).
+    chunk : int
+        Replicates per task.
+    resume : bool
+        Keep chunks of the same specification already in ``out``.
+    log : file, optional
+        Progress lines (default stderr).
+
+    Returns
+    -------
+    dict
+        The content of ``bootstrap.json``.
+    """
+    log = log or sys.stderr
+    problem = result.problem
+    if not isinstance(problem.data, Experiment):
+        raise BikeoptInputError("fit", problem.name, "a fit to a dataset (the bootstrap "
+                                "replays its recorded runs)")
+    if not (isinstance(replicates_n, int) and replicates_n >= 2):
+        raise BikeoptInputError("--replicates", replicates_n, "a whole number >= 2")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise BikeoptInputError("--seed", seed, "a whole number >= 0")
+    products = problem.data.prepare()
+    cost, _ = problem.build(products)
+    theta = np.array([result.estimates[g] for g in cost.free])
+    noise = estimate_noise(Replay.of(problem, cost, products), theta, products)
+    digest = _digest(result, noise, seed)
+    job = BootstrapSpec(problem=problem, products=products, theta=tuple(map(float, theta)),
+                        noise=noise, seed=seed, ipopt=result.settings.ipopt)
+    out = Path(out)
+    folder = out / "replicates"
+    chunks = [list(range(k, min(k + chunk, replicates_n))) for k in range(0, replicates_n, chunk)]
+    rows, todo = {}, []
+    for k, indices in enumerate(chunks):
+        path = folder / f"chunk_{k:04d}.json"
+        kept = _read(path, digest, indices) if resume else None
+        if kept is None:
+            todo.append((k, indices))
+        else:
+            rows.update({r["index"]: r for r in kept})
+    print(f"bikeopt bootstrap: {replicates_n} replicates of {problem.name} "
+          f"({len(rows)} kept, {sum(len(i) for _, i in todo)} to compute); remnant "
+          f"{noise.remnant_std:.3g} N m", file=log)
+    with open_pool(spec or ExecutorSpec()) as pool:
+        inflight = {}
+        queue = list(todo)
+        while queue or inflight:
+            while queue and len(inflight) < pool.capacity():
+                k, indices = queue.pop(0)
+                inflight[pool.submit(replicates, job, indices)] = (k, indices)
+            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for future in done:
+                k, indices = inflight.pop(future)
+                chunk_rows = future.result()
+                durable_write(folder / f"chunk_{k:04d}.json", json.dumps(clean(
+                    {"digest": digest, "rows": chunk_rows})).encode())
+                rows.update({r["index"]: r for r in chunk_rows})
+    ordered = [rows[b] for b in range(replicates_n)]
+    summary = summarize(cost.free, theta, ordered)
+    content = clean({"fit": problem.name, "estimator": result.estimator, "seed": seed,
+                     "replicates": replicates_n, "noise": noise.to_dict(), "digest": digest,
+                     "summary": summary.to_dict(), "rows": ordered, "versions": versions()})
+    durable_write(out / "bootstrap.json", (json.dumps(content, indent=1) + "\n").encode())
+    return content
+
+
+def _read(path: Path, digest: str, indices) -> list | None:
+    """A stored chunk of the same specification and indices, or None."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("digest") != digest:
+        return None
+    rows = data.get("rows")
+    if not isinstance(rows, list) or [r.get("index") for r in rows] != list(indices):
+        return None
+    return rows
