@@ -33,7 +33,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.result import FitResult, clean
 from bikeopt.io import atomic_write_bytes
 
-TIMING_KEYS = ("wall_seconds",)
+TIMING_KEYS = ("wall_seconds", "interval_seconds", "multistart_seconds")
 """Diagnostics that depend on the machine, left out of the checksum."""
 
 

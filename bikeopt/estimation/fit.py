@@ -103,6 +103,7 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     theta = np.array(best.x)
     n_at_best = sum(abs(r.cost - best.cost) <= settings.tolerance * abs(best.cost) + COST_ATOL
                     for r in ok)
+    t_intervals = time.perf_counter()
     lower, upper = bounds(cost)
     n_terms = sum(1 for t in cost.terms if t.weight > 0)
     m = n_terms * cost.n_samples
@@ -110,24 +111,26 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     unc = covariances(cost.free, theta, cost.value(theta), H, m, lower, upper)
     bound = np.array([g in unc.at_bound for g in cost.free])
     use_meat = meat is not None and settings.scores != "fit"
-    methods = {"sandwich": intervals.sandwich(cost, theta, H, lower, upper, bound, m,
-                                              meat=meat if use_meat else None,
-                                              profile=settings.profile),
+    measured = meat if use_meat else None
+    methods = {"parametric": intervals.model_based(cost, theta, H, lower, upper, bound,
+                                                   meat=measured, profile=settings.profile),
+               "sandwich": intervals.sandwich(cost, theta, H, lower, upper, bound, m,
+                                              meat=measured, profile=settings.profile),
                "white": intervals.classical(unc, theta, "white"),
                "thesis": intervals.classical(unc, theta, "thesis")}
     chosen = methods[settings.interval]
     fix = None
     if replay is not None:
-        fix = correct(replay, theta, methods["sandwich"].cov, lower, upper, bound)
-        if settings.interval == "sandwich":
-            chosen = intervals.corrected(methods["sandwich"], fix, lower, upper)
-        methods["sandwich-corrected"] = intervals.corrected(methods["sandwich"], fix, lower,
-                                                            upper)
+        fix = correct(replay, theta, chosen.cov, lower, upper, bound)
+        chosen = intervals.corrected(chosen, fix, lower, upper)
+        methods[f"{settings.interval}-corrected"] = chosen
         diagnostics["bias_correction"] = fix.to_dict()
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
     vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}
-    diagnostics.update(hessian_condition=unc.hessian_condition, n_residuals=m)
+    diagnostics.update(hessian_condition=unc.hessian_condition, n_residuals=m,
+                       interval_seconds=time.perf_counter() - t_intervals,
+                       multistart_seconds=seconds)
     return FitResult(
         estimates=dict(zip(cost.free, map(float, theta), strict=True)), cost=float(best.cost),
         cv_thesis=unc.cv_thesis, cv_asymptotic=unc.cv_asymptotic,
@@ -208,5 +211,7 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
             settings.correct == "on" or (settings.correct == "auto"
                                          and isinstance(problem.data, NonparametricOutputs))):
         replay = Replay.of(problem, cost, products)
-    return summarize(problem, settings, cost, records, rejected, info,
-                     time.perf_counter() - t0, provenance, meat, replay)
+    result = summarize(problem, settings, cost, records, rejected, info,
+                       time.perf_counter() - t0, provenance, meat, replay)
+    result.diagnostics["wall_seconds"] = time.perf_counter() - t0
+    return result

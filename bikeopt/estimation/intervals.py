@@ -1,25 +1,30 @@
 """Confidence intervals of gray-box estimates, one contract for every method (issue 13).
 
 Every fit reports ``interval_95`` (gain -> ``[lower, upper]``), the ``interval_method`` that
-made it and the standard deviations behind it. Methods:
+made it and every method's standard deviations, correlations and details. Methods:
 
-``sandwich`` (the default)
-    The HAC sandwich ``H^-1 (Omega / N) H^-1`` from the exact Hessian and the long-run
-    covariance of the per-sample scores (quadratic-spectral kernel, Andrews' bandwidth,
-    :mod:`bikeopt.estimation.robust`), with the fixed-b critical value of Kiefer & Vogelsang
-    (2005) instead of 1.96: the closed loop's residuals are coloured over seconds, so a 60 s
-    run holds only a few hundred effectively independent samples and the HAC estimate itself
-    is uncertain. A gain at a bound, or whose Wald interval would cross one, gets its profile
-    interval instead (:mod:`bikeopt.estimation.profile`), calibrated to the same variance and
-    critical value, one-sided at the bound. For an estimator fitted to non-parametric outputs
-    the scores use the *measured* signals' residuals where the data has them (``meat``): the
-    FIR projection makes the non-parametric residuals correlated over the whole run, while to
-    first order the estimate's error is the same score (docs/uncertainty.md).
+``parametric`` (the default)
+    The estimate's covariance under bikeopt's noise model of a rider, a white remnant on the
+    neural command and white sensor noise, with their levels estimated from the residuals
+    (:mod:`bikeopt.estimation.parametric`): exact for the linear loop, no simulation, 1.96.
+``sandwich``
+    The HAC sandwich ``H^-1 (Omega / N) H^-1`` from the long-run covariance of the per-sample
+    scores (quadratic-spectral kernel, Andrews' plug-in bandwidth,
+    :mod:`bikeopt.estimation.robust`) with fixed-b critical values (Kiefer & Vogelsang 2005):
+    no noise model, but the plug-in bandwidth sees the white sensor noise and misses the slow
+    remnant response, and the intervals come out too narrow (docs/uncertainty.md).
 ``white``
     The white-noise asymptotic covariance ``2 V_N / (m - p) H^-1`` with 1.96: independent
-    residuals, which a closed loop driven by remnant does not have (reported for comparison).
+    residuals, which a closed loop driven by remnant does not have (for comparison).
 ``thesis``
     Eq. 3.14's ``V_N H^-1`` with 1.96: the form of the thesis's CVs (for comparison only).
+
+A gain at a bound, or whose Wald interval would cross one, gets its profile interval
+(:mod:`bikeopt.estimation.profile`) calibrated to the method's variance and critical value,
+one-sided at the bound. For estimators on non-parametric outputs the residuals of the
+*measured* signals of the same runs give the noise levels and scores (``meat``): the FIR step
+smooths the non-parametric residuals, while to first order the estimate's error is the same.
+The parametric bootstrap (:mod:`bikeopt.estimation.bootstrap`) is a separate, costlier run.
 """
 
 from __future__ import annotations
@@ -29,14 +34,15 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation import parametric
 from bikeopt.estimation.profile import profile_interval
 from bikeopt.estimation.robust import hac_covariance, normal_critical_value, scores_from_stacked
 from bikeopt.estimation.uncertainty import Uncertainty
 
-METHODS = ("sandwich", "white", "thesis")
+METHODS = ("parametric", "sandwich", "white", "thesis")
 """Interval methods computed with every fit (the bootstrap is a separate run)."""
 
-DEFAULT_METHOD = "sandwich"
+DEFAULT_METHOD = "parametric"
 LEVEL = 0.95
 
 
@@ -108,9 +114,62 @@ def _wald(names, theta, cov, z, method, level, details) -> Intervals:
                      details=details, correlation=_correlation(cov), cov=np.asarray(cov))
 
 
+def _bounded(out: Intervals, cost, theta, hessian, lower, upper, at_bound, cov_free,
+             profile: bool) -> Intervals:
+    """``out`` with the gains at or near a bound profiled (or clipped)."""
+    names = list(out.std)
+    lo, hi = dict(out.lower), dict(out.upper)
+    near = [i for i, g in enumerate(names)
+            if at_bound[i] or lo[g] < lower[i] or hi[g] > upper[i]]
+    if not (profile and near):
+        for i in near:
+            g = names[i]
+            lo[g], hi[g] = max(lo[g], lower[i]), min(hi[g], upper[i])
+        return replace(out, lower=lo, upper=hi)
+    profiled = []
+    for i in near:
+        prof = profile_interval(cost, theta, lower, upper, i, cov_free, z=out.critical_value,
+                                hessian=hessian)
+        lo[names[i]] = lower[i] if prof.lower_at_bound else prof.lower
+        hi[names[i]] = upper[i] if prof.upper_at_bound else prof.upper
+        profiled.append(names[i])
+    return replace(out, lower=lo, upper=hi, profiled=tuple(profiled))
+
+
+def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=None,
+                profile: bool = True) -> Intervals:
+    """The default intervals: the noise-model covariance (:mod:`bikeopt.estimation.parametric`).
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The fitted cost at its optimum ``theta``.
+    theta : ndarray, shape (p,)
+    hessian : ndarray, shape (p, p)
+        Exact Hessian of ``V_N`` at ``theta``.
+    lower, upper : ndarray, shape (p,)
+        Bounds of the free gains.
+    at_bound : ndarray of bool, shape (p,)
+    level : float
+    meat : GrayBoxCost, optional
+        The same runs' measured signals (their residuals give the noise levels).
+    profile : bool
+        Profile the gains at or near a bound.
+
+    Returns
+    -------
+    Intervals
+    """
+    cov, cov_free, noise = parametric.covariance(cost, theta, hessian, at_bound, meat)
+    out = _wald(list(cost.free), theta, cov, normal_critical_value(level), "parametric", level,
+                {"remnant_std": noise.remnant_std, "sensor_std": noise.sensor_std,
+                 "noise from": "measured residuals" if meat else "fit residuals"})
+    return _bounded(out, cost, theta, hessian, lower, upper, at_bound, cov_free, profile)
+
+
 def sandwich(cost, theta, hessian, lower, upper, at_bound, n_residuals: int, level=LEVEL,
              meat=None, profile: bool = True) -> Intervals:
-    """The default intervals (module docstring).
+    """The HAC sandwich intervals (module docstring).
 
     Parameters
     ----------
@@ -130,41 +189,25 @@ def sandwich(cost, theta, hessian, lower, upper, at_bound, n_residuals: int, lev
         A cost on the same runs whose residuals give the scores (the measured signals for a
         non-parametric fit); default ``cost`` itself.
     profile : bool
-        Profile the gains at or near a bound (otherwise their interval is NaN at the bound).
+        Profile the gains at or near a bound (otherwise their interval is clipped at it).
 
     Returns
     -------
     Intervals
     """
-    names = list(cost.free)
     source = meat or cost
     e, J = source.jacobian(theta)
     scores = scores_from_stacked(e, J, [r.w.size for r in source.runs], len(source.terms))
     hac = hac_covariance(scores, hessian, n_residuals=n_residuals, at_bound=at_bound)
-    z = hac.critical_value(level, fixed_b=True)
-    out = _wald(names, theta, hac.cov, z, "sandwich", level,
+    free = hac if not np.any(at_bound) else hac_covariance(scores, hessian,
+                                                           n_residuals=n_residuals)
+    out = _wald(list(cost.free), theta, hac.cov, hac.critical_value(level, fixed_b=True),
+                "sandwich", level,
                 {"kernel": hac.kernel, "bandwidth_rule": hac.rule,
                  "bandwidth_samples": hac.bandwidth, "n_samples": hac.n_samples,
                  "n_effective": hac.n_effective, "critical_value": "fixed-b (Kiefer & "
                  "Vogelsang 2005)", "scores": "measured residuals" if meat else "fit residuals"})
-    lo, hi = dict(out.lower), dict(out.upper)
-    near = [i for i, g in enumerate(names)
-            if at_bound[i] or lo[g] < lower[i] or hi[g] > upper[i]]
-    if not (profile and near):
-        for i in near:
-            lo[names[i]], hi[names[i]] = max(lo[names[i]], lower[i]), min(hi[names[i]],
-                                                                          upper[i])
-        return replace(out, lower=lo, upper=hi)
-    # The calibration of a gain at its bound needs its variance with the bound released.
-    free = hac if not np.any(at_bound) else hac_covariance(scores, hessian,
-                                                           n_residuals=n_residuals)
-    profiled = []
-    for i in near:
-        prof = profile_interval(cost, theta, lower, upper, i, free.cov, z=z, hessian=hessian)
-        lo[names[i]] = lower[i] if prof.lower_at_bound else prof.lower
-        hi[names[i]] = upper[i] if prof.upper_at_bound else prof.upper
-        profiled.append(names[i])
-    return replace(out, lower=lo, upper=hi, profiled=tuple(profiled))
+    return _bounded(out, cost, theta, hessian, lower, upper, at_bound, free.cov, profile)
 
 
 def classical(unc: Uncertainty, theta, which: str, level=LEVEL) -> Intervals:

@@ -36,13 +36,13 @@ class FitSettings:
         e.g. ``(("ipopt.max_iter", 500),)``.
     max_rounds : int
         Latin-hypercube rounds tried when looking for stable starts.
-    interval : {"sandwich", "white", "thesis"}
-        The method of each result's ``interval_95`` (all three are reported;
+    interval : {"parametric", "sandwich", "white", "thesis"}
+        The method of each result's ``interval_95`` (all are reported;
         :mod:`bikeopt.estimation.intervals`).
     scores : {"auto", "fit", "measured"}
-        Residuals of the sandwich's scores: ``fit`` the fitted targets', ``measured`` the
-        measured signals' of the same runs, ``auto`` measured for non-parametric targets that
-        have them, else the fit's.
+        Residuals behind the noise levels and scores: ``fit`` the fitted targets',
+        ``measured`` the measured signals' of the same runs, ``auto`` measured for
+        non-parametric targets that have them, else the fit's.
     profile : bool
         Profile the gains at or near a bound for their interval.
     correct : {"auto", "on", "off"}
@@ -56,7 +56,7 @@ class FitSettings:
     tolerance: float = 1e-6
     ipopt: tuple = ()
     max_rounds: int = 200
-    interval: str = "sandwich"
+    interval: str = "parametric"
     scores: str = "auto"
     profile: bool = True
     correct: str = "auto"
@@ -70,7 +70,8 @@ class FitSettings:
                 and self.tolerance > 0):
             raise BikeoptInputError("tolerance", self.tolerance, "a relative tolerance > 0",
                                     where)
-        for name, value, allowed in (("interval", self.interval, ("sandwich", "white", "thesis")),
+        for name, value, allowed in (("interval", self.interval,
+                                      ("parametric", "sandwich", "white", "thesis")),
                                      ("scores", self.scores, ("auto", "fit", "measured")),
                                      ("correct", self.correct, ("auto", "on", "off"))):
             if value not in allowed:

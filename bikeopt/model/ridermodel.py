@@ -214,6 +214,32 @@ class RiderModel:
             box[name] = (lo, hi)
         return replace(self, start_box=tuple((g, *box[g]) for g in self.gain_names))
 
+    def with_bounds(self, **bounds) -> RiderModel:
+        """This model with other bounds on some gains (to check that a bound hides no bias).
+
+        Parameters
+        ----------
+        **bounds : tuple of (float, float)
+            Gain name -> ``(lower, upper)`` with ``lower < upper`` (may be infinite).
+
+        Returns
+        -------
+        RiderModel
+        """
+        new = {n: (lo, hi) for n, lo, hi in self.bounds}
+        for name, value in bounds.items():
+            self._check_name(name)
+            try:
+                lo, hi = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise BikeoptInputError(f"bounds of {name}", value, "a pair (lower, upper)",
+                                        f"{self.kind} model") from None
+            if not lo < hi:
+                raise BikeoptInputError(f"bounds of {name}", (lo, hi), "lower < upper",
+                                        f"{self.kind} model")
+            new[name] = (lo, hi)
+        return replace(self, bounds=tuple((g, *new[g]) for g in self.gain_names))
+
     def to_dict(self) -> dict:
         """Everything that defines the model, JSON-ready (infinite bounds as None).
 
