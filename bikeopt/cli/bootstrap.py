@@ -28,6 +28,8 @@ def register(sub) -> None:
     p.add_argument("--replicates", type=positive_int, default=200,
                    help="replicates (default 200)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed (default 0)")
+    p.add_argument("--chunk", type=positive_int, default=10,
+                   help="replicates per task (default 10; what a kill can lose per worker)")
     p.add_argument("--out", help="output folder (default: beside the fit, "
                    "<fit>.bootstrap/)")
     p.add_argument("--workers", type=positive_int, metavar="N",
@@ -55,7 +57,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path(args.fit).with_suffix(".bootstrap")
     content = run_bootstrap(result, out, args.replicates, args.seed,
                             ExecutorSpec(workers=args.workers, scheduler=args.scheduler),
-                            resume=not args.no_resume)
+                            chunk=args.chunk, resume=not args.no_resume)
     s = content["summary"]
     print(f"{content['fit']} ({content['estimator']} estimator): {s['n_replicates']} of "
           f"{content['replicates']} replicates converged; remnant "

@@ -1,0 +1,83 @@
+"""The parametric bootstrap: reproducible from its seed, resumable after a kill, and its noise
+estimate recovers the generator's levels (ground truth of the synthetic data)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from bikeopt.batch.bootstrap import run_bootstrap
+from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.data import synthetic
+from bikeopt.estimation import FitSettings, MeasuredSignals, fit
+from bikeopt.estimation.noise import estimate_noise
+from bikeopt.estimation.replay import Replay
+from bikeopt.model.riders import vdrop
+from bikeopt.thesis.conditions import lateral_problem
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bootstrap")
+    settings = synthetic.default_settings("lateral", riders=1, speeds=(2.8,), spread=0.0,
+                                          conditions=("haptics-on",), duration=30.0, seed=4)
+    folder = synthetic.synthesize(settings, root / "data", workers=1)
+    problem = lateral_problem(vdrop(), "haptics-on", 2.8, data=MeasuredSignals(
+        dataset=str(folder), rider="rider01")).with_estimator("oe-measured")
+    result = fit(problem, FitSettings(starts=2))
+    path = result.save(root / "fit.json")
+    return root, result, path, settings
+
+
+def test_the_noise_estimate_recovers_the_generators_levels(fitted):
+    _, result, _, settings = fitted
+    products = result.problem.data.prepare()
+    cost, _ = result.problem.build(products)
+    theta = np.array([result.estimates[g] for g in cost.free])
+    noise = estimate_noise(Replay.of(result.problem, cost, products), theta, products)
+    assert noise.remnant_std == pytest.approx(settings.remnant_std, rel=0.15)
+    for channel, std in dict(settings.sensor_std).items():
+        if channel in noise.sensor_std:
+            assert noise.sensor_std[channel] == pytest.approx(std, rel=0.05), channel
+
+
+def test_same_seed_same_replicates_whatever_the_split(fitted, tmp_path):
+    _, result, _, _ = fitted
+    a = run_bootstrap(result, tmp_path / "a", 6, seed=3, spec=ExecutorSpec(workers=1),
+                      chunk=2)
+    b = run_bootstrap(result, tmp_path / "b", 6, seed=3, spec=ExecutorSpec(workers=2),
+                      chunk=3)
+    c = run_bootstrap(result, tmp_path / "c", 6, seed=4, spec=ExecutorSpec(workers=1),
+                      chunk=6)
+    assert [r["x"] for r in a["rows"]] == [r["x"] for r in b["rows"]]
+    assert [r["x"] for r in a["rows"]] != [r["x"] for r in c["rows"]]
+    assert a["summary"]["n_replicates"] == 6
+
+
+def test_a_killed_bootstrap_resumes_to_the_same_replicates(fitted, tmp_path):
+    _, result, path, _ = fitted
+    reference = run_bootstrap(result, tmp_path / "ref", 8, seed=1,
+                              spec=ExecutorSpec(workers=1), chunk=2)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "bikeopt.cli.main", "bootstrap", str(path), "--replicates",
+           "8", "--seed", "1", "--chunk", "2", "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        while proc.poll() is None and not list((out / "replicates").glob("chunk_*.json")):
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    kept = sorted(p.name for p in (out / "replicates").glob("chunk_*.json"))
+    assert 1 <= len(kept) < 4, "the kill must land part-way"
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    again = json.loads((out / "bootstrap.json").read_text())
+    assert [r["x"] for r in again["rows"]] == [r["x"] for r in reference["rows"]]
