@@ -47,7 +47,11 @@ def _short(value: Any) -> str:
     if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:
         value = value.item()  # numpy scalars print as plain numbers
     text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    if len(text) <= 80:
+        return text
+    if isinstance(value, str):  # keep both ends: a path's file name is at its end
+        return text[:30] + "..." + text[-47:]
+    return text[:77] + "..."
 
 
 def require_finite(field: str, value: float, where: str | None = None) -> float:

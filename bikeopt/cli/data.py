@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 
@@ -21,22 +22,28 @@ def register(sub) -> None:
     s = cmds.add_parser("synth", help="generate a synthetic dataset with ground truth",
                         description="Generate synthetic lateral-pull (VDROP riders, Table 3.4) "
                                     "or steering-pulse (cocontraction riders, Table 4.1) "
-                                    "experiments, deterministic from the seed.")
+                                    "experiments, deterministic from the seed. A generation "
+                                    "that would not fit in memory or on the disk is refused "
+                                    "before it starts (docs/limits.md).",
+                        formatter_class=_SynthHelp)
     s.add_argument("--kind", required=True, choices=["lateral", "steering"])
-    s.add_argument("--riders", type=int, help="number of riders (default 20 lateral, "
-                   "14 steering)")
-    s.add_argument("--seed", type=int, help="root seed (default 1)")
+    s.add_argument("--riders", type=int, help="number of riders (default {riders_lateral} "
+                   "lateral, {riders_steering} steering)")
+    s.add_argument("--seed", type=int, help="root seed (default {seed})")
     s.add_argument("--out", required=True, metavar="DIR", help="dataset folder to create")
     s.add_argument("--format", choices=["npy", "csv"], default="npy",
                    help="run file format (default npy; csv is about 2.5x larger)")
-    s.add_argument("--duration", type=float, help="seconds per run (default 60)")
-    s.add_argument("--spread", type=float, help="inter-subject spread (default 0.1 relative "
-                   "for lateral, 1 x Table 4.1's SD for steering)")
+    s.add_argument("--duration", type=float, help="seconds per run (default {duration:g})")
+    s.add_argument("--spread", type=float, help="inter-subject spread (default "
+                   "{spread_lateral:g} relative for lateral, {spread_steering:g} x Table 4.1's "
+                   "SD for steering)")
     s.add_argument("--remnant", type=float, metavar="STD", help="remnant standard deviation "
-                   "on the neural command [N m] (default 2 lateral, 1 steering)")
+                   "on the neural command [N m] (default {remnant_lateral:g} lateral, "
+                   "{remnant_steering:g} steering)")
     s.add_argument("--workers", type=int, help="processes (default: the cores, at most 4, "
                    "from 4 riders on; the output does not depend on it)")
-    s.add_argument("--force", action="store_true", help="replace a dataset already in DIR")
+    s.add_argument("--force", action="store_true", help="replace a dataset already in DIR "
+                   "(only the files its manifest names are removed)")
     s.set_defaults(func=run_synth)
 
     c = cmds.add_parser("check", help="validate a dataset and print a summary",
@@ -46,6 +53,24 @@ def register(sub) -> None:
     c.add_argument("--no-checksums", action="store_true",
                    help="skip the SHA-256 check of files against the manifest")
     c.set_defaults(func=run_check)
+
+
+class _SynthHelp(argparse.HelpFormatter):
+    """Fills the ``{...}`` defaults of ``data synth --help`` from bikeopt.data.synthetic, so the
+    help can never disagree with the code (imported only when help is shown)."""
+
+    def _get_help_string(self, action):
+        text = super()._get_help_string(action) or ""
+        if "{" not in text:
+            return text
+        from bikeopt.data import synthetic as syn
+
+        return text.format(
+            riders_lateral=syn.DEFAULT_RIDERS["lateral"],
+            riders_steering=syn.DEFAULT_RIDERS["steering"], seed=syn.DEFAULT_SEED,
+            duration=syn.SynthSettings.duration, spread_lateral=syn.SPREAD["lateral"],
+            spread_steering=syn.SPREAD["steering"], remnant_lateral=syn.REMNANT_STD["lateral"],
+            remnant_steering=syn.REMNANT_STD["steering"])
 
 
 def run_synth(args) -> int:
@@ -64,26 +89,38 @@ def run_synth(args) -> int:
     Raises
     ------
     BikeoptInputError
-        For bad generator settings or an existing dataset without ``--force``.
+        For bad generator settings, a generation that would not fit in memory or on the
+        disk, or an existing dataset without ``--force``.
     """
-    from bikeopt.data.synthetic import default_settings, synthesize
-    from bikeopt.errors import BikeoptInputError
+    from bikeopt.cli.outputs import folder_output, policy
+    from bikeopt.data.sizes import check_size
+    from bikeopt.data.synthetic import default_settings, default_workers, synthesize
+    from bikeopt.data.writer import check_folder
+    from bikeopt.errors import BikeoptInputError, require_finite
 
     changes = {}
-    if args.duration is not None:
-        changes["duration"] = args.duration
-    if args.spread is not None:
-        changes["spread"] = args.spread
-    if args.remnant is not None:
-        changes["remnant_std"] = args.remnant
+    for option, name in (("duration", "duration"), ("spread", "spread"),
+                         ("remnant", "remnant_std")):
+        value = getattr(args, option)
+        if value is not None:
+            changes[name] = require_finite(f"--{option}", value)
     if args.workers is not None and args.workers < 1:
         raise BikeoptInputError("--workers", args.workers, "an integer >= 1")
+    if args.riders is not None and args.riders < 1:
+        raise BikeoptInputError("--riders", args.riders, "an integer >= 1")
     settings = default_settings(args.kind, riders=args.riders, seed=args.seed, **changes)
-    path = synthesize(settings, args.out, file_format=args.format, overwrite=args.force,
-                      workers=args.workers)
+    workers = args.workers or (default_workers() if settings.riders >= 4 else 1)
+    check_folder(args.out, args.force, "--out")
+    check_size(settings, "." + args.format, workers, args.out, ("--riders", "--duration"))
+    out = folder_output(args.out, args.force)
     n_runs = settings.riders * len(settings.speeds) * len(settings.conditions)
-    print(f"wrote {n_runs} {settings.kind} runs ({settings.riders} riders, seed "
-          f"{settings.seed}) to {path}")
+    riders = f"{settings.riders} rider{'s' if settings.riders != 1 else ''}"
+    print(f"generating {n_runs} {settings.kind} runs of {settings.duration:g} s ({riders}) "
+          f"into {out} ...", flush=True)
+    with policy(args):
+        path = synthesize(settings, out, file_format=args.format, overwrite=args.force,
+                          workers=workers)
+    print(f"wrote {n_runs} {settings.kind} runs ({riders}, seed {settings.seed}) to {path}")
     return 0
 
 

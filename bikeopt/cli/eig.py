@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from bikeopt.cli.common import speed_range
+from bikeopt.cli.outputs import add_force
 
 
 def register(sub) -> None:
@@ -22,9 +23,11 @@ def register(sub) -> None:
     p.add_argument("--haptics", choices=["on", "off"], default="on",
                    help="steer-by-wire haptic feedback (default on)")
     p.add_argument("--speeds", type=speed_range, default=(0.0, 10.0, 0.01),
-                   metavar="START:STOP:STEP", help="speed grid in m/s (default 0:10:0.01)")
+                   metavar="START:STOP:STEP", help="speed grid in m/s, within 0-20 "
+                   "(default 0:10:0.01)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write the root-locus plot")
+    add_force(p, "the --plot file")
     p.set_defaults(func=run)
 
 
@@ -44,21 +47,29 @@ def run(args) -> int:
     Raises
     ------
     BikeoptInputError
-        For ``--haptics off`` with the benchmark bicycle.
+        For ``--haptics off`` with the benchmark bicycle, speeds outside 0-20 m/s, or a
+        ``--plot`` file that may not be written.
     """
+    from bikeopt.cli.outputs import plot_output, policy
     from bikeopt.errors import BikeoptInputError
+    from bikeopt.limits import check_speed
     from bikeopt.model import bicycle, eigen
 
     if args.bicycle == "benchmark" and args.haptics == "off":
         raise BikeoptInputError("--haptics", "off", "'on' for the benchmark bicycle "
                                 "(haptics off exists only for steer-by-wire)")
+    start, stop, _ = args.speeds
+    for label, value in (("START", start), ("STOP", stop)):
+        check_speed(f"--speeds {label}", value, allow_zero=True)
+    plot = plot_output(args.plot, args.force)
     bike = bicycle.preset(args.bicycle, args.haptics)
     analysis = eigen.analyse(bike, eigen.speed_grid(*args.speeds))
-    if args.plot:
+    if plot is not None:
         from bikeopt.plots import save
         from bikeopt.plots.bicycle import root_locus
 
-        save(root_locus(analysis), args.plot)
+        with policy(args):
+            save(root_locus(analysis), plot, field="--plot")
     if args.json:
         print(json.dumps(analysis.to_dict()))
     else:

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from bikeopt.cli.outputs import add_force
+
+FILES = ("models_after_first_pull.png", "prediction_roll_rate.png", "torque_decomposition.png")
+"""What ``closedloop_figures`` writes into ``--out``."""
+
 
 def register(sub) -> None:
     """Add the ``bikeopt figures`` subcommand and its options.
@@ -15,6 +20,7 @@ def register(sub) -> None:
                        description="Write the closed-loop figures with the thesis's gains.")
     p.add_argument("topic", choices=["closedloop"])
     p.add_argument("--out", default="results/figures", help="folder (default results/figures)")
+    add_force(p, "figures of an earlier run")
     p.set_defaults(func=run)
 
 
@@ -31,8 +37,12 @@ def run(args) -> int:
     int
         Exit status: 0.
     """
+    from bikeopt.cli.outputs import folder_output, policy
     from bikeopt.plots.thesis_figures import closedloop_figures
 
-    for path in closedloop_figures(args.out):
+    out = folder_output(args.out, args.force, "--out", FILES)
+    with policy(args):
+        paths = closedloop_figures(out)
+    for path in paths:
         print(f"wrote {path}")
     return 0

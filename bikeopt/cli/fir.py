@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from bikeopt.cli.outputs import add_force
+
 DEFAULT_PREFIX = "default:"
 
 
@@ -34,6 +36,7 @@ def add_dataset_arguments(p) -> None:
     p.add_argument("--method", choices=["pcg", "cholesky"], default="pcg",
                    help="least-squares solver (default pcg)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(p, "the files of an earlier run in OUT")
 
 
 def register(sub) -> None:
@@ -78,13 +81,12 @@ def settings_from(args, outputs):
                        method=args.method)
 
 
-def check_out(text: str) -> Path:
-    from bikeopt.errors import BikeoptInputError
+def check_out(args, files=(), patterns=()) -> Path:
+    """``--out`` checked before any work: a folder (new, or one whose files named here are
+    free or, with ``--force``, regular files); see :mod:`bikeopt.cli.outputs`."""
+    from bikeopt.cli.outputs import folder_output
 
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise BikeoptInputError("--out", text, "a folder (this is a file)")
-    return out
+    return folder_output(args.out, args.force, "--out", files, patterns)
 
 
 def print_exclusions(firset) -> None:
@@ -96,21 +98,25 @@ def print_exclusions(firset) -> None:
 
 
 def run(args) -> int:
+    from bikeopt.cli.outputs import policy
     from bikeopt.errors import BikeoptInputError
     from bikeopt.nonparametric.groups import analyse_riders
     from bikeopt.nonparametric.identify import identify_runs
-    from bikeopt.nonparametric.results import write_results
+    from bikeopt.nonparametric.results import IRFS, NONPARAMETRIC, SUMMARY, write_results
 
     if args.np_rate < 0:
         raise BikeoptInputError("--np-rate", args.np_rate, "a rate >= 0 Hz (0: the data's)")
-    out = check_out(args.out)
+    figures = () if args.no_figures else ("figures/fir-vaf.png",)
+    patterns = () if args.no_figures else ("figures/rider-irfs-*.png", "figures/mean-irfs-*.png")
+    out = check_out(args, (SUMMARY, IRFS, NONPARAMETRIC) + figures, patterns)
     dataset = open_dataset(args.dir)
     settings = settings_from(args, args.outputs)
     firset = identify_runs(dataset, settings, progress=not args.no_progress)
     analysis = analyse_riders(firset, dataset)
-    paths = write_results(out, firset, analysis, dataset, args.np_rate or None)
-    if not args.no_figures:
-        paths.update(write_figures(out / "figures", firset, analysis, dataset.kind))
+    with policy(args):
+        paths = write_results(out, firset, analysis, dataset, args.np_rate or None)
+        if not args.no_figures:
+            paths.update(write_figures(out / "figures", firset, analysis, dataset.kind))
     print(f"bikeopt fir: {dataset.kind} dataset {dataset.path or args.dir} "
           f"({dataset.sample_rate:g} Hz, {firset.runs[0].lags.size} taps)")
     print_exclusions(firset)

@@ -34,6 +34,10 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+FILES = ("haptics.json", "haptics.md")
+FIGURES = ("figures/psc.png", "figures/mean-irfs.png", "figures/vaf-delay.png")
+
+
 def run(args) -> int:
     """Compare haptics on and off per speed; write the JSON, the Markdown report and figures.
 
@@ -50,35 +54,23 @@ def run(args) -> int:
     Raises
     ------
     BikeoptInputError
-        For a bad dataset, output folder or FIR setting.
+        For a bad dataset, output folder (earlier files without ``--force``, a link) or FIR
+        setting.
     """
-    from bikeopt.io import atomic_write_text
+    from bikeopt.cli.outputs import policy
     from bikeopt.nonparametric import report
     from bikeopt.nonparametric.haptics import analyse_haptics
     from bikeopt.nonparametric.identify import identify_runs
-    from bikeopt.nonparametric.results import provenance, write_json
 
-    out = check_out(args.out)
+    out = check_out(args, FILES + (() if args.no_figures else FIGURES))
     dataset = open_dataset(args.dir)
     settings = settings_from(args, ("delta", "phi"))
     firset = identify_runs(dataset, settings, progress=not args.no_progress)
     analysis = analyse_haptics(firset, dataset, psc_signal=args.psc_signal)
     table = report.table(analysis)
     lines = report.sentences(analysis)
-    paths = {"json": write_json(out / "haptics.json",
-                                {**provenance(dataset, settings), **report.to_json(analysis)}),
-             "report": atomic_write_text(out / "haptics.md", _markdown(table, lines, analysis))}
-    if not args.no_figures:
-        from bikeopt.plots import save
-        from bikeopt.plots.nonparametric import haptics_boxplots, mean_irfs, psc_scatter
-
-        lags = firset.runs[0].lags
-        speeds = [c.speed for c in analysis.speeds]
-        figures = out / "figures"
-        paths["fig-psc"] = save(psc_scatter(analysis), figures / "psc.png")
-        paths["fig-mean-irfs"] = save(mean_irfs(analysis.mean, lags, speeds,
-                                                kind=dataset.kind), figures / "mean-irfs.png")
-        paths["fig-vaf-delay"] = save(haptics_boxplots(analysis), figures / "vaf-delay.png")
+    with policy(args):
+        paths = _write(out, args, firset, analysis, dataset, settings, table, lines)
     print(f"bikeopt haptics: {dataset.kind} dataset {dataset.path or args.dir}")
     print_exclusions(firset)
     print(table)
@@ -100,3 +92,25 @@ def _markdown(table: str, lines: list[str], analysis) -> str:
     excluded = ", ".join(analysis.excluded) or "none"
     return head + table + "\n\n" + "\n".join(f"- {s}" for s in lines) + \
         f"\n\nExcluded runs: {excluded}\n"
+
+
+def _write(out, args, firset, analysis, dataset, settings, table, lines) -> dict:
+    from bikeopt.io import atomic_write_text
+    from bikeopt.nonparametric import report
+    from bikeopt.nonparametric.results import provenance, write_json
+
+    paths = {"json": write_json(out / FILES[0],
+                                {**provenance(dataset, settings), **report.to_json(analysis)}),
+             "report": atomic_write_text(out / FILES[1], _markdown(table, lines, analysis))}
+    if not args.no_figures:
+        from bikeopt.plots import save
+        from bikeopt.plots.nonparametric import haptics_boxplots, mean_irfs, psc_scatter
+
+        lags = firset.runs[0].lags
+        speeds = [c.speed for c in analysis.speeds]
+        figures = out / "figures"
+        paths["fig-psc"] = save(psc_scatter(analysis), figures / "psc.png")
+        paths["fig-mean-irfs"] = save(mean_irfs(analysis.mean, lags, speeds,
+                                                kind=dataset.kind), figures / "mean-irfs.png")
+        paths["fig-vaf-delay"] = save(haptics_boxplots(analysis), figures / "vaf-delay.png")
+    return paths

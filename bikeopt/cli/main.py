@@ -29,8 +29,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The ``bikeopt`` parser with every subcommand of :data:`SUBCOMMANDS` registered.
+
+    Parameters
+    ----------
+    only : str, optional
+        Register just this subcommand (some subcommands import heavy modules for their help
+        texts: building one parser saves most of a second).
 
     Returns
     -------
@@ -41,9 +47,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"bikeopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                 parser_class=_Parser)
-    for name in SUBCOMMANDS:
+    for name in SUBCOMMANDS if only is None else (only,):
         importlib.import_module(f"bikeopt.cli.{name}").register(sub)
     return parser
+
+
+def _subcommand(argv: list[str]) -> str | None:
+    """The subcommand named by ``argv`` (top-level options take no values, so it is the first
+    word that is not an option), or None."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in SUBCOMMANDS else None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         Exit status: the subcommand's, 2 after a :class:`~bikeopt.errors.BikeoptError` (printed
         as ``bikeopt <cmd>: error: ...``), 0 when the output pipe was closed early.
     """
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_subcommand(argv))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

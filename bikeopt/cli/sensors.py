@@ -33,7 +33,8 @@ def register(sub) -> None:
                    help="output sample rate (default: the raw rate; e.g. 200)")
     c.add_argument("--format", choices=["npy", "csv"], default="npy",
                    help="run file format (default npy)")
-    c.add_argument("--force", action="store_true", help="replace an existing dataset")
+    c.add_argument("--force", action="store_true", help="replace an existing dataset (only "
+                   "the files its manifest names are removed)")
     c.set_defaults(func=run_convert)
 
     k = ss.add_parser("calibrate", help="print the calibration of a raw folder")
@@ -45,6 +46,8 @@ def register(sub) -> None:
     f.add_argument("raw_dir", metavar="RAW_DIR")
     f.add_argument("--out", required=True, metavar="FIG_DIR", help="folder for the PNG files")
     f.add_argument("--run", metavar="RUN_ID", help="ride to draw (default: the first)")
+    f.add_argument("--force", action="store_true", help="replace figures of an earlier run "
+                   "(regular files only)")
     _estimator_options(f)
     f.set_defaults(func=run_figures)
 
@@ -58,7 +61,8 @@ def register(sub) -> None:
                    "(default 30)")
     s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     s.add_argument("--no-magnetometer", action="store_true", help="logs without magnetometer")
-    s.add_argument("--force", action="store_true", help="replace an existing raw folder")
+    s.add_argument("--force", action="store_true", help="replace an existing raw folder (only "
+                   "the files its raw.json names are removed)")
     s.set_defaults(func=run_synth)
 
 
@@ -91,6 +95,16 @@ def _settings(args):
                     steer=args.steer, default_quiet=args.quiet)
 
 
+def _dataset_out(text: str, force: bool, field: str, owned=None, subfolders=None):
+    """A dataset or raw folder to write: the output-path rules, then the folder's own."""
+    from bikeopt.cli.outputs import folder_output
+    from bikeopt.data.writer import check_folder
+
+    kw = {} if owned is None else {"owned": owned, "subfolders": subfolders}
+    check_folder(text, force, field, **kw)
+    return folder_output(text, force, field)
+
+
 def run_convert(args) -> int:
     """Convert a raw folder into a dataset (``bikeopt sensors convert``).
 
@@ -107,14 +121,17 @@ def run_convert(args) -> int:
     Raises
     ------
     BikeoptInputError
-        For a bad raw folder, log or option.
+        For a bad raw folder, log or option, or an existing dataset without ``--force``.
     """
+    from bikeopt.cli.outputs import policy
     from bikeopt.sensors import pipeline
 
     settings = _settings(args)
-    path = pipeline.convert(args.raw_dir, args.out, settings, sample_rate=args.rate,
-                            file_format=args.format, overwrite=args.force,
-                            progress=lambda run_id: print(f"  converted {run_id}"))
+    out = _dataset_out(args.out, args.force, "--out")
+    with policy(args):
+        path = pipeline.convert(args.raw_dir, out, settings, sample_rate=args.rate,
+                                file_format=args.format, overwrite=args.force,
+                                progress=lambda run_id: print(f"  converted {run_id}"))
     print(f"dataset written to {path}")
     return 0
 
@@ -175,6 +192,11 @@ def run_calibrate(args) -> int:
     return 0
 
 
+FIGURES = ("fig_b1_roll.png", "fig_b3_hard_iron.png", "fig_b4_heading.png", "fig_c2_steer.png",
+           "fig_c4_oscillation.png")
+"""What ``sensors figures`` may write into ``--out``."""
+
+
 def run_figures(args) -> int:
     """Write Figs. B.1, B.3, B.4, C.2 and C.4 for one ride (``bikeopt sensors figures``).
 
@@ -191,13 +213,36 @@ def run_figures(args) -> int:
     Raises
     ------
     BikeoptInputError
-        For a bad raw folder, ride or option.
+        For a bad raw folder, ride or option, or figures of an earlier run without
+        ``--force``.
     """
+    from bikeopt.cli.outputs import folder_output, policy
     from bikeopt.plots.sensors import raw_folder_figures
 
-    for path in raw_folder_figures(args.raw_dir, args.out, args.run, _settings(args)):
+    settings = _settings(args)
+    out = folder_output(args.out, args.force, "--out", FIGURES)
+    with policy(args):
+        paths = raw_folder_figures(args.raw_dir, out, args.run, settings)
+    for path in paths:
         print(f"  wrote {path}")
     return 0
+
+
+RAW_MEMORY_PER_SAMPLE = 1000
+"""Peak memory per raw sample of a demo ride (477 B measured: 30 s and 300 s rides)."""
+RAW_DISK_PER_SAMPLE = 300
+"""Disk per raw sample of a demo ride: its log and truth files (264 B measured)."""
+
+
+def _check_raw_size(args, rate: float) -> None:
+    """Refuse demo rides that would not fit in memory (one at a time) or on the disk."""
+    from bikeopt.errors import require_finite
+    from bikeopt.limits import check_disk, check_memory
+
+    samples = (require_finite("--duration", args.duration) + 2.0) * rate  # 2 s lead-in
+    what = f"{args.rides:,} ride(s) of {args.duration:g} s at {rate:g} Hz"
+    check_memory("--duration", args.duration, 3e8 + samples * RAW_MEMORY_PER_SAMPLE, what)
+    check_disk("--rides", args.rides, args.rides * samples * RAW_DISK_PER_SAMPLE, args.out, what)
 
 
 def run_synth(args) -> int:
@@ -216,13 +261,17 @@ def run_synth(args) -> int:
     Raises
     ------
     BikeoptInputError
-        For a non-lateral ``--from-dataset``, bad ``--rides``/``--duration``, or an existing
-        folder without ``--force``.
+        For a non-lateral ``--from-dataset``, bad ``--rides``/``--duration`` (also rides
+        that would not fit in memory or on the disk), or an existing folder without
+        ``--force``.
     """
+    from bikeopt.cli.outputs import policy
     from bikeopt.errors import BikeoptInputError
     from bikeopt.sensors import synthdir
     from bikeopt.sensors.synthetic import SensorModel
 
+    out = _dataset_out(args.out, args.force, "RAW_DIR", synthdir.RAW_OWNED,
+                       synthdir.RAW_SUBFOLDERS)
     model = SensorModel(magnetometer=not args.no_magnetometer)
     if args.from_dataset:
         from bikeopt.data import load_dataset
@@ -238,9 +287,11 @@ def run_synth(args) -> int:
             raise BikeoptInputError("--rides", args.rides, "at least 1")
         if not args.duration >= 5:
             raise BikeoptInputError("--duration", args.duration, "at least 5 s")
+        _check_raw_size(args, model.sample_rate)
         rides = synthdir.demo_rides(args.rides, args.seed, args.duration)
         source = None
-    manifest = synthdir.write_synthetic_raw_dir(args.out, rides, seed=args.seed, model=model,
-                                                truth_source=source, overwrite=args.force)
+    with policy(args):
+        manifest = synthdir.write_synthetic_raw_dir(out, rides, seed=args.seed, model=model,
+                                                    truth_source=source, overwrite=args.force)
     print(f"raw folder with {len(manifest.runs)} rides written to {manifest.folder}")
     return 0

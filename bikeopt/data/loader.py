@@ -9,8 +9,11 @@ rules of docs/data.md before anything is returned:
 - every value is finite (no NaN, no infinity);
 - time increases strictly, at the manifest's sample rate (median step within
   :data:`RATE_TOLERANCE`), on a regular grid (every step within :data:`JITTER_TOLERANCE`);
+- every signal stays within its physical plausibility limit (:data:`bikeopt.limits.PLAUSIBLE`);
 - the measured ``speed`` column averages to the run's nominal speed within
   :data:`SPEED_TOLERANCE`;
+- every file lies inside the dataset folder once links are resolved (a link to a file outside
+  is refused unread), and no two runs name the same file;
 - the file's SHA-256 matches the manifest, where the manifest gives one;
 - conditions, subsets, perturbation kinds and units are the known ones (manifest parser).
 
@@ -22,8 +25,8 @@ and what was expected. ``skip_invalid=True`` instead leaves bad runs out, warns,
 from __future__ import annotations
 
 import hashlib
-import json
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +37,8 @@ from bikeopt.data.format import COLUMNS, SIGNALS, Dataset, Run
 from bikeopt.data.manifest import Manifest, RunEntry, read_manifest
 from bikeopt.data.runfiles import decode_run
 from bikeopt.errors import BikeoptInputError
+from bikeopt.io import inside, read_json
+from bikeopt.limits import plausible_limit
 
 RATE_TOLERANCE = 1e-3
 """Largest relative difference between the median time step and ``1 / sample_rate``."""
@@ -92,6 +97,9 @@ def load_dataset(path, *, skip_invalid: bool = False, verify_checksums: bool = T
     """
     folder = Path(path)
     manifest = read_manifest(folder)
+    shared = _shared_files(folder, manifest)
+    if shared:
+        raise BikeoptInputError(*shared[0][1:], str(folder / "manifest.json"))
     truth = _read_truth(folder, manifest)
     runs, skipped = [], []
     for entry in manifest.runs:
@@ -131,7 +139,8 @@ def check_dataset(path, *, verify_checksums: bool = True) -> CheckReport:
     """
     folder = Path(path)
     manifest = read_manifest(folder)
-    problems = []
+    problems = [(file, str(BikeoptInputError(*args, str(folder / "manifest.json"))))
+                for file, *args in _shared_files(folder, manifest)]
     try:
         truth = _read_truth(folder, manifest)
     except BikeoptInputError as exc:
@@ -149,21 +158,46 @@ def check_dataset(path, *, verify_checksums: bool = True) -> CheckReport:
     return CheckReport(manifest=manifest, dataset=dataset, problems=tuple(problems))
 
 
+def _shared_files(folder: Path, manifest: Manifest) -> list:
+    """``(file, field, value, expected)`` for each run whose file, links resolved, is another
+    run's file too (the manifest parser already caught two spellings of one path)."""
+    owner: dict[str, int] = {}
+    found = []
+    for i, entry in enumerate(manifest.runs):
+        real = os.path.realpath(folder / entry.file)
+        if real in owner:
+            found.append((entry.file, f"runs[{i}].file", entry.file,
+                          f"a file of its own (it is the file of runs[{owner[real]}], "
+                          f"{manifest.runs[owner[real]].file!r}, through a link)"))
+        owner.setdefault(real, i)
+    return found
+
+
+def _inside_file(folder: Path, relative: str, field: str, what: str) -> Path:
+    """``folder / relative`` after checking it is a regular file inside ``folder`` once links
+    are resolved; a file outside is refused without being opened (nothing of it is echoed)."""
+    path = folder / relative
+    where = str(folder / "manifest.json")
+    if not path.is_file():
+        raise BikeoptInputError(field, relative, f"an existing file ({what}; looked for "
+                                f"{path})", where)
+    if not inside(path, folder):
+        raise BikeoptInputError(field, relative, f"a file inside the dataset folder ({what}; "
+                                "it is a link to a file outside, which bikeopt does not read)",
+                                where)
+    return path
+
+
 def _read_truth(folder: Path, manifest: Manifest):
     if manifest.truth is None:
         return None
-    path = folder / manifest.truth
-    if not path.is_file():
-        raise BikeoptInputError("truth", manifest.truth, f"an existing file {path}",
-                                str(folder / "manifest.json"))
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BikeoptInputError("truth", str(path), f"valid JSON ({exc})") from None
+    path = _inside_file(folder, manifest.truth, "truth", "named by the manifest's truth")
+    return read_json(path, "truth")
 
 
 def read_run_bytes(folder: Path, entry: RunEntry, verify_checksum: bool = True) -> bytes:
-    """The bytes of a run's file, after checking it exists and matches its checksum.
+    """The bytes of a run's file, after checking it exists inside the dataset folder (links
+    resolved) and matches its checksum.
 
     Parameters
     ----------
@@ -181,14 +215,10 @@ def read_run_bytes(folder: Path, entry: RunEntry, verify_checksum: bool = True) 
     Raises
     ------
     BikeoptInputError
-        If the file is missing or its checksum differs.
+        If the file is missing, lies outside the folder, or its checksum differs.
     """
-    path = folder / entry.file
-    if not path.is_file():
-        raise BikeoptInputError("file", entry.file,
-                                f"an existing file (named by the manifest for run "
-                                f"{entry.run_id!r}; looked for {path})",
-                                str(folder / "manifest.json"))
+    path = _inside_file(folder, entry.file, "file",
+                        f"named by the manifest for run {entry.run_id!r}")
     data = path.read_bytes()
     if verify_checksum and entry.sha256 is not None:
         digest = hashlib.sha256(data).hexdigest()
@@ -264,6 +294,15 @@ def validate_columns(columns: dict, entry: RunEntry, sample_rate: float, where: 
             raise BikeoptInputError(f"column {name!r}, row {row}", float(columns[name][row]),
                                     f"a finite number ({bad.size} non-finite value(s) in this "
                                     "column)", where)
+    for name in SIGNALS:
+        limit, unit, reason = plausible_limit(name, entry.perturbation)
+        bad = np.flatnonzero(np.abs(columns[name]) > limit)
+        if bad.size:
+            row = int(bad[0])
+            raise BikeoptInputError(f"column {name!r}, row {row}", float(columns[name][row]),
+                                    f"|{name}| <= {limit:.6g} {unit}, its physical plausibility "
+                                    f"limit ({reason}; docs/limits.md); {bad.size} value(s) "
+                                    "outside", where)
     _validate_time(columns["time"], sample_rate, where)
     mean_speed = float(np.mean(columns["speed"]))
     if abs(mean_speed - entry.speed) > SPEED_TOLERANCE * entry.speed:

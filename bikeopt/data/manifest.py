@@ -38,6 +38,8 @@ from bikeopt.data.format import (
     units_for,
 )
 from bikeopt.errors import BikeoptInputError
+from bikeopt.io import read_json
+from bikeopt.limits import plausible_limit
 
 MANIFEST = "manifest.json"
 RUN_SUFFIXES = (".csv", ".npy")
@@ -169,11 +171,7 @@ def read_manifest(folder: Path) -> Manifest:
         raise BikeoptInputError("dataset folder", str(folder), "an existing folder")
     if not path.is_file():
         raise BikeoptInputError("manifest", str(path), f"a {MANIFEST} in the dataset folder")
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BikeoptInputError("manifest", str(path), f"valid JSON ({exc})") from None
-    return parse_manifest(obj, str(path))
+    return parse_manifest(read_json(path, "manifest"), str(path))
 
 
 def _get(obj: dict, key: str, where: str, prefix: str = ""):
@@ -190,6 +188,15 @@ def _number(value, field: str, where: str, positive: bool = True) -> float:
     return float(value)
 
 
+def _speed(value, field: str, where: str) -> float:
+    speed = _number(value, field, where)
+    limit, unit, reason = plausible_limit("speed")
+    if speed > limit:
+        raise BikeoptInputError(field, value, f"a nominal speed <= {limit:g} {unit} ({reason})",
+                                where)
+    return speed
+
+
 def _text(value, field: str, where: str) -> str:
     if not isinstance(value, str) or not value:
         raise BikeoptInputError(field, value, "a non-empty string", where)
@@ -203,12 +210,16 @@ def _choice(value, field: str, allowed, where: str) -> str:
 
 
 def _relative_file(value, field: str, where: str) -> str:
+    """A '/'-separated path inside the folder, normalized (``runs/./x.csv`` -> ``runs/x.csv``)
+    so that two spellings of one file are recognised as one."""
     text = _text(value, field, where)
     p = PurePosixPath(text)
-    if p.is_absolute() or ".." in p.parts or "\\" in text:
+    if p.is_absolute() or ".." in p.parts or "\\" in text or "\x00" in text:
         raise BikeoptInputError(field, text, "a path inside the dataset folder, '/'-separated",
                                 where)
-    return text
+    if str(p) in (".", ""):
+        raise BikeoptInputError(field, text, "a file path inside the dataset folder", where)
+    return str(p)
 
 
 def parse_manifest(obj: Any, where: str = MANIFEST) -> Manifest:
@@ -322,7 +333,7 @@ def _parse_run(r, i: int, where: str) -> RunEntry:
     if sha is not None and not (isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)):
         raise BikeoptInputError(p + "sha256", sha, "64 lowercase hex digits", where)
     return RunEntry(run_id=run_id, file=file, rider=_text(r["rider"], p + "rider", where),
-                    speed=_number(r["speed"], p + "speed", where),
+                    speed=_speed(r["speed"], p + "speed", where),
                     condition=_choice(r["condition"], p + "condition", CONDITIONS, where),
                     perturbation=_choice(r["perturbation"], p + "perturbation", PERTURBATIONS,
                                          where),

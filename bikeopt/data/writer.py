@@ -1,7 +1,7 @@
 """Write datasets: run files, ground truth and the manifest, each file atomically.
 
-Every file is written to a temporary name and moved into place with :func:`os.replace`, and the
-manifest is written last: a generation that is killed half-way leaves a folder without a
+Every file is written to a temporary name and moved into place (:mod:`bikeopt.io`: links and
+special files are never replaced), and the manifest is written last: a generation that is killed half-way leaves a folder without a
 manifest (or with the previous manifest removed first), never a dataset that looks complete.
 """
 
@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from pathlib import Path
 
 from bikeopt.data.format import COLUMNS, FORMAT_NAME, Run, units_for
 from bikeopt.data.manifest import MANIFEST, Manifest, RunEntry
 from bikeopt.data.runfiles import encode_run
 from bikeopt.errors import BikeoptInputError
-from bikeopt.io import atomic_write_bytes
+from bikeopt.io import atomic_write_bytes, files_named_by, path_kind
 
 TRUTH = "truth.json"
 TRUTH_DIR = "truth"
@@ -80,6 +79,88 @@ def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict 
     return entry, truth_info
 
 
+def check_folder(path, overwrite: bool, field: str = "path", owned=(MANIFEST, TRUTH),
+                 subfolders=("runs", TRUTH_DIR)) -> list[str]:
+    """Check that a dataset (or raw folder) may be written into ``path``; nothing is changed.
+
+    ``path`` must be a folder or not exist. Without ``overwrite`` it must not hold any of
+    ``owned`` or a non-empty one of ``subfolders``. Links among them are refused either way,
+    since writing there would write outside the folder.
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder to write.
+    overwrite : bool
+        Whether earlier output may be replaced (``--force``).
+    field : str
+        Named in errors (``--out``).
+    owned : tuple of str
+        Files of the folder's format (a manifest, the truth).
+    subfolders : tuple of str
+        Folders of the format (``runs``, ``truth``).
+
+    Returns
+    -------
+    list of str
+        The names of ``owned`` and ``subfolders`` that are taken.
+    """
+    path = Path(path)
+    kind = path_kind(path)
+    if kind == "a symbolic link":
+        raise BikeoptInputError(field, str(path), "a folder that is not a symbolic link "
+                                "(bikeopt never writes through a link)")
+    if kind not in (None, "a folder"):
+        raise BikeoptInputError(field, str(path), f"a folder (this is {kind})")
+    for name in (*owned, *subfolders):
+        if path_kind(path / name) == "a symbolic link":
+            raise BikeoptInputError(field, str(path / name), "a file or folder that is not a "
+                                    "symbolic link (it would write outside the folder)")
+    taken = [n for n in owned if path_kind(path / n) is not None]
+    taken += [n + "/" for n in subfolders
+              if path_kind(path / n) == "a folder" and any((path / n).iterdir())]
+    if taken and not overwrite:
+        raise BikeoptInputError(field, str(path), f"a folder without earlier output (it "
+                                f"holds {', '.join(taken)}; --force, or overwrite=True, "
+                                "replaces the files bikeopt wrote there)")
+    return taken
+
+
+def prepare_folder(path, overwrite: bool, owned=(MANIFEST, TRUTH),
+                   subfolders=("runs", TRUTH_DIR), manifest: str = MANIFEST) -> None:
+    """Make ``path`` ready for a new dataset (or raw folder), destroying nothing bikeopt did not
+    write (docs/limits.md, "Overwrite rules").
+
+    After :func:`check_folder`, with ``overwrite`` the previous manifest is removed first (a
+    killed generation never looks complete), then the regular files it named inside the folder
+    (:func:`bikeopt.io.files_named_by`); any other file stays.
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder to write (created).
+    overwrite : bool
+        Whether earlier output may be replaced.
+    owned, subfolders : tuple of str
+        As for :func:`check_folder`.
+    manifest : str
+        The manifest's file name, whose named files are removed with ``overwrite``.
+    """
+    path = Path(path)
+    if check_folder(path, overwrite, "path", owned, subfolders):
+        previous = files_named_by(path, manifest)
+        if path_kind(path / manifest) == "a regular file":
+            (path / manifest).unlink()
+        for file in previous:
+            if path_kind(file) == "a regular file":
+                file.unlink()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BikeoptInputError("path", str(path), f"a folder bikeopt can create "
+                                f"({exc.strerror})") from None
+
+
 class DatasetWriter:
     """Write a dataset run by run (so a large one never has to be held in memory).
 
@@ -94,8 +175,7 @@ class DatasetWriter:
     file_format : {"npy", "csv"}
         Run file format (docs/data.md); CSV for small sets and exchange, npy for large ones.
     overwrite : bool
-        Replace an existing dataset in ``path`` (its manifest is removed first). Without it,
-        a folder that already holds a manifest is an error.
+        Replace an existing dataset in ``path`` (see :func:`prepare_folder`).
 
     Notes
     -----
@@ -113,16 +193,7 @@ class DatasetWriter:
         self.entries: list[RunEntry] = []
         self.truth_runs: dict[str, dict] = {}
         units_for(kind)  # unknown kinds fail here, before anything is written
-        manifest = self.path / MANIFEST
-        if manifest.exists():
-            if not overwrite:
-                raise BikeoptInputError("path", str(self.path), "a folder without a dataset "
-                                        "(or pass overwrite=True / --force)")
-            manifest.unlink()
-            for sub in ("runs", TRUTH_DIR):
-                shutil.rmtree(self.path / sub, ignore_errors=True)
-            (self.path / TRUTH).unlink(missing_ok=True)
-        self.path.mkdir(parents=True, exist_ok=True)
+        prepare_folder(self.path, overwrite)
 
     def add(self, run: Run, truth_signals: dict | None = None,
             truth_order: tuple | None = None) -> RunEntry:

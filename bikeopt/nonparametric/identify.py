@@ -273,7 +273,8 @@ def identify_runs(dataset, settings: FirSettings = FirSettings(), *, progress: b
     dataset : bikeopt.data.Dataset
     settings : FirSettings
     progress : bool
-        Show a tqdm progress bar over the runs (on stderr).
+        Show a tqdm progress bar over the runs (on stderr). The bar's line is always ended,
+        also when a run fails, so an error message starts on a line of its own.
 
     Returns
     -------
@@ -281,10 +282,15 @@ def identify_runs(dataset, settings: FirSettings = FirSettings(), *, progress: b
     """
     if not dataset.runs:
         raise BikeoptInputError("runs", 0, "a dataset with at least one run", "FIR")
-    runs = dataset.runs
+    results = []
     if progress:
         from tqdm import tqdm
 
-        runs = tqdm(runs, desc="FIR", unit="run")
+        with tqdm(total=len(dataset.runs), desc="FIR", unit="run") as bar:
+            for run in dataset.runs:
+                results.append(identify_run(run, settings))
+                bar.update()
+    else:
+        results = [identify_run(run, settings) for run in dataset.runs]
     return FirSet(kind=dataset.kind, sample_rate=dataset.sample_rate, settings=settings,
-                  runs=tuple(identify_run(r, settings) for r in runs))
+                  runs=tuple(results))

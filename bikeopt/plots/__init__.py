@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-from bikeopt.io import atomic_write_bytes  # noqa: E402
+from bikeopt.io import atomic_write_bytes, check_target  # noqa: E402
 
 
 def render(fig, fmt: str = "png") -> bytes:
@@ -36,8 +36,11 @@ def render(fig, fmt: str = "png") -> bytes:
     return buf.getvalue()
 
 
-def save(fig, path: str | os.PathLike) -> Path:
+def save(fig, path: str | os.PathLike, field: str = "output file") -> Path:
     """Save ``fig`` to ``path`` (folders created, written atomically) and close it.
+
+    The file is written by the rules of :mod:`bikeopt.io`: links, folders and devices are never
+    replaced, and an existing file only where overwriting is allowed.
 
     Parameters
     ----------
@@ -45,6 +48,8 @@ def save(fig, path: str | os.PathLike) -> Path:
         The figure; closed afterwards.
     path : str or os.PathLike
         Destination; its suffix gives the format (default PNG), at 120 dpi.
+    field : str
+        Named in errors (``--plot``).
 
     Returns
     -------
@@ -52,4 +57,5 @@ def save(fig, path: str | os.PathLike) -> Path:
         ``path``.
     """
     path = Path(path)
-    return atomic_write_bytes(path, render(fig, path.suffix.lstrip(".") or "png"))
+    check_target(path, field=field)  # refused before the figure is rendered
+    return atomic_write_bytes(path, render(fig, path.suffix.lstrip(".") or "png"), field=field)

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.io import atomic_write_text, inside, read_json
 
 RAW_MANIFEST = "raw.json"
 FORMAT_NAME = "bikeopt-raw"
@@ -181,9 +182,7 @@ def write_raw_manifest(manifest: RawManifest) -> Path:
         The file written.
     """
     path = manifest.folder / RAW_MANIFEST
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(manifest.to_json(), indent=1) + "\n", encoding="utf-8")
-    return path
+    return atomic_write_text(path, json.dumps(manifest.to_json(), indent=1) + "\n")
 
 
 def read_raw_manifest(folder) -> RawManifest:
@@ -208,10 +207,7 @@ def read_raw_manifest(folder) -> RawManifest:
     where = str(folder / RAW_MANIFEST)
     if not (folder / RAW_MANIFEST).is_file():
         raise BikeoptInputError("RAW_DIR", str(folder), f"a folder holding {RAW_MANIFEST}")
-    try:
-        obj = json.loads((folder / RAW_MANIFEST).read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BikeoptInputError("raw.json", where, f"valid JSON ({exc})") from None
+    obj = read_json(folder / RAW_MANIFEST, "raw.json")
     if not isinstance(obj, dict) or obj.get("format") != FORMAT_NAME:
         raise BikeoptInputError("format", obj.get("format") if isinstance(obj, dict) else obj,
                                 repr(FORMAT_NAME), where)
@@ -326,4 +322,7 @@ def _file(folder: Path, value, field: str, where: str) -> str:
                                 where)
     if not (folder / value).is_file():
         raise BikeoptInputError(field, value, f"an existing file in {folder}", where)
+    if not inside(folder / value, folder):
+        raise BikeoptInputError(field, value, "a file inside the raw folder (this is a link "
+                                "to a file outside it)", where)
     return value

@@ -10,7 +10,6 @@ runs line up sample by sample with their truth.
 
 from __future__ import annotations
 
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -94,12 +93,10 @@ def write_synthetic_raw_dir(out, rides, seed: int = 0,
     gains = gains or DoublePDGains()
     handlebar = handlebar or Handlebar()
     out = Path(out)
-    if (out / RAW_MANIFEST).exists():
-        if not overwrite:
-            raise BikeoptInputError("out", str(out), "a folder without raw.json (or --force)")
-        for sub in ("runs", "calibration", "truth"):
-            shutil.rmtree(out / sub, ignore_errors=True)
-        (out / RAW_MANIFEST).unlink()
+    from bikeopt.data.writer import prepare_folder
+
+    prepare_folder(out, overwrite, owned=RAW_OWNED, subfolders=RAW_SUBFOLDERS,
+                   manifest=RAW_MANIFEST)
     rides = list(rides)
     if not rides:
         raise BikeoptInputError("rides", 0, "at least one ride", str(out))
@@ -130,9 +127,7 @@ def write_synthetic_raw_dir(out, rides, seed: int = 0,
     if truth_source is not None:
         source = Path(truth_source)
         if (source / "truth.json").is_file():
-            shutil.copyfile(source / "truth.json", out / "truth.json")
-            if (source / "truth").is_dir():
-                shutil.copytree(source / "truth", out / "truth", dirs_exist_ok=True)
+            _copy_truth(source, out)
         else:
             truth = None
     else:
@@ -146,6 +141,24 @@ def write_synthetic_raw_dir(out, rides, seed: int = 0,
         runs=tuple(runs), truth=truth, imu_position=tuple(model.imu_position))
     write_raw_manifest(manifest)
     return manifest
+
+
+RAW_OWNED = (RAW_MANIFEST, "truth.json")
+RAW_SUBFOLDERS = ("runs", "calibration", "truth")
+"""What a raw folder holds: ``prepare_folder`` refuses these when taken (without overwrite)."""
+
+
+def _copy_truth(source: Path, out: Path) -> None:
+    """Copy a dataset's truth.json and the regular files of its truth/ folder (links and files
+    outside the dataset are skipped), each atomically."""
+    from bikeopt.io import atomic_write_bytes, inside, path_kind
+
+    atomic_write_bytes(out / "truth.json", (source / "truth.json").read_bytes())
+    if path_kind(source / "truth") != "a folder":
+        return
+    for file in sorted((source / "truth").iterdir()):
+        if path_kind(file) == "a regular file" and inside(file, source):
+            atomic_write_bytes(out / "truth" / file.name, file.read_bytes())
 
 
 TRUTH_SIGNALS = ("time", "w", "phidot", "deltadot", "phi", "delta", "psi", "psidot", "T_delta",
