@@ -1,0 +1,295 @@
+"""The table of bad inputs run by tests/test_bad_inputs.py, and the set-up helpers of its cases.
+
+To add a case, append a :class:`Case` to :data:`CASES`: the arguments, the fragments its error
+line must hold (field, value, what was expected), and how to prepare the work folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import stat
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+GAINS = "--gains=-111.62,1.80,-248.74,45.60,-94.18,4.66"  # VDROP, Table 3.4, 2.8 m/s
+SIM = ("simulate", "--model", "vdrop", "--speed", "2.8", GAINS, "--pulse", "100,0.2,0.5",
+       "--duration", "3")
+MISSING = "/nonexistent-bikeopt-test-dir"
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad input.
+
+    Attributes
+    ----------
+    id : str
+    argv : tuple of str
+        Arguments after ``bikeopt``; ``{data}`` is the work copy of the tiny dataset.
+    expect : tuple of str
+        Fragments the error line must hold: the field, the value, what was expected.
+    setup : callable, optional
+        ``setup(work)`` prepares the work folder (existing files, links, edits of the dataset).
+    data : bool
+        Copy the tiny dataset into ``work/data`` first.
+    style : {"error", "check", "progress"}
+        ``error``: stderr is the one error line. ``check``: ``data check``'s report (a FAILED
+        line, then one problem per line). ``progress``: progress-bar output, then the error
+        line, starting a line of its own.
+    after : callable, optional
+        ``after(work, result)``: further assertions (things outside the work folder).
+    """
+
+    id: str
+    argv: tuple
+    expect: tuple
+    setup: Callable | None = None
+    data: bool = False
+    style: str = "error"
+    after: Callable | None = None
+
+
+# --- set-up helpers -------------------------------------------------------------------------
+
+def steps(*functions):
+    def run(work):
+        for f in functions:
+            f(work)
+    return run
+
+
+def file(name, text="mine\n"):
+    def make(work):
+        (work / name).parent.mkdir(parents=True, exist_ok=True)
+        (work / name).write_text(text)
+    return make
+
+
+def folder(name):
+    return lambda work: (work / name).mkdir(parents=True, exist_ok=True)
+
+
+def link(name, target):
+    def make(work):
+        (work / name).parent.mkdir(parents=True, exist_ok=True)
+        os.symlink(target, work / name)
+    return make
+
+
+def manifest_edit(change):
+    """Edit ``data/manifest.json`` as JSON with ``change(obj)``."""
+    def make(work):
+        path = work / "data" / "manifest.json"
+        obj = json.loads(path.read_text())
+        change(obj)
+        path.write_text(json.dumps(obj, indent=1))
+    return make
+
+
+def manifest_text(text):
+    return lambda work: (work / "data" / "manifest.json").write_text(text)
+
+
+def _first_run(work) -> Path:
+    obj = json.loads((work / "data" / "manifest.json").read_text())
+    return work / "data" / obj["runs"][0]["file"]
+
+
+def _drop_checksums(obj):
+    for r in obj["runs"]:
+        r.pop("sha256", None)
+
+
+def run_value(column, value, rows=None):
+    """Set ``column`` of the first run's CSV to ``value`` (in row ``rows`` only, or in all)."""
+    def make(work):
+        path = _first_run(work)
+        lines = path.read_text().rstrip("\n").split("\n")
+        j = lines[0].split(",").index(column)
+        for i in range(1, len(lines)):
+            if rows is None or i - 1 in rows:
+                parts = lines[i].split(",")
+                parts[j] = value
+                lines[i] = ",".join(parts)
+        path.write_text("\n".join(lines) + "\n")
+        manifest_edit(_drop_checksums)(work)
+    return make
+
+
+def duplicate_with_dot(obj):
+    entry = dict(obj["runs"][0], run_id="copy")
+    entry["file"] = entry["file"].replace("runs/", "runs/./")
+    obj["runs"].append(entry)
+
+
+def first_run_links_to(target):
+    def make(work):
+        path = _first_run(work)
+        path.unlink()
+        os.symlink(target, path)
+        manifest_edit(_drop_checksums)(work)
+    return make
+
+
+def runs_folder_outside(work):
+    shutil.move(work / "data" / "runs", work / "outside")
+    os.symlink(work / "outside", work / "data" / "runs")
+
+
+# --- checks of things outside the work folder -------------------------------------------------
+
+def still_char_device(path):
+    def check(work, result):
+        assert stat.S_ISCHR(os.lstat(path).st_mode)
+    return check
+
+
+def not_created(path):
+    def check(work, result):
+        assert not os.path.lexists(path)
+    return check
+
+
+def passwd_not_echoed(work, result):
+    first = Path("/etc/passwd").read_text().split("\n")[0]
+    assert first and first not in result.stdout + result.stderr
+
+
+CASES = [
+    # Overwrite rules: nothing replaced without --force; links, folders, devices never.
+    Case("simulate-out-exists", SIM + ("--out", "old.csv"), ("--out", "'old.csv'", "--force"),
+         file("old.csv")),
+    Case("simulate-out-link-force", SIM + ("--out", "link.csv", "--force"),
+         ("--out", "'link.csv'", "symbolic link"), steps(file("target.csv"),
+                                                         link("link.csv", "target.csv"))),
+    Case("simulate-out-dangling-link", SIM + ("--out", "link.csv"),
+         ("--out", "'link.csv'", "symbolic link"), link("link.csv", "nowhere.csv")),
+    Case("simulate-out-folder", SIM + ("--out", "d"), ("--out", "'d'", "folder"), folder("d")),
+    Case("simulate-out-device", SIM + ("--out", "/dev/full", "--force"),
+         ("--out", "'/dev/full'", "character device"), after=still_char_device("/dev/full")),
+    Case("simulate-out-missing-root-folder", SIM + ("--out", f"{MISSING}/dir/a.csv"),
+         ("--out", MISSING, "does not exist"), after=not_created(MISSING)),
+    Case("simulate-out-under-a-file", SIM + ("--out", "f.txt/a.csv"),
+         ("--out", "'f.txt/a.csv'", "is a regular file"), file("f.txt")),
+    Case("simulate-plot-format", SIM + ("--out", "a.csv", "--plot", "x.xyz"),
+         ("--plot", "'x.xyz'", ".png")),
+    Case("simulate-plot-is-out", SIM + ("--out", "a.png", "--plot", "a.png"),
+         ("--plot", "'a.png'", "other than --out")),
+    Case("eig-plot-exists", ("eig", "--bicycle", "benchmark", "--plot", "rl.png"),
+         ("--plot", "'rl.png'", "--force"), file("rl.png")),
+    Case("fir-out-file", ("fir", "{data}", "--out", "o.txt"), ("--out", "'o.txt'", "a folder"),
+         file("o.txt"), data=True),
+    Case("fir-out-earlier-results", ("fir", "{data}", "--out", "fo", "--no-progress"),
+         ("--out", "fir.json", "--force"), file("fo/fir.json"), data=True),
+    Case("fir-out-earlier-figure", ("fir", "{data}", "--out", "fo", "--no-progress"),
+         ("--out", "rider-irfs-train-haptics-on.png", "--force"),
+         file("fo/figures/rider-irfs-train-haptics-on.png"), data=True),
+    Case("fir-out-link", ("fir", "{data}", "--out", "fo", "--no-progress"),
+         ("--out", "'fo'", "symbolic link"), steps(folder("real"), link("fo", "real")),
+         data=True),
+    Case("fir-figures-link", ("fir", "{data}", "--out", "fo", "--no-progress"),
+         ("--out", "figures", "symbolic link"), steps(folder("elsewhere"),
+                                                      link("fo/figures", "../elsewhere")),
+         data=True),
+    Case("haptics-out-earlier-report", ("haptics", "{data}", "--out", "ho", "--no-progress"),
+         ("--out", "haptics.md", "--force"), file("ho/haptics.md"), data=True),
+    Case("figures-out-earlier", ("figures", "closedloop", "--out", "figs"),
+         ("--out", "models_after_first_pull.png", "--force"),
+         file("figs/models_after_first_pull.png")),
+    Case("figures-out-file", ("figures", "closedloop", "--out", "figs"),
+         ("--out", "'figs'", "a folder"), file("figs")),
+    Case("synth-out-file", ("data", "synth", "--kind", "lateral", "--out", "a.csv"),
+         ("--out", "'a.csv'", "a folder"), file("a.csv")),
+    Case("synth-out-dataset", ("data", "synth", "--kind", "lateral", "--riders", "1",
+                               "--duration", "12", "--out", "data"),
+         ("--out", "'data'", "--force"), data=True),
+    Case("synth-out-missing-root-folder", ("data", "synth", "--kind", "lateral", "--out",
+                                           f"{MISSING}/ds"),
+         ("--out", MISSING, "does not exist"), after=not_created(MISSING)),
+    Case("synth-runs-link", ("data", "synth", "--kind", "lateral", "--riders", "1",
+                             "--duration", "12", "--out", "ds", "--force"),
+         ("--out", "runs", "symbolic link"), steps(folder("elsewhere"),
+                                                  link("ds/runs", "../elsewhere"))),
+    Case("sensors-synth-existing", ("sensors", "synth", "raw", "--rides", "1"),
+         ("RAW_DIR", "'raw'", "--force"), file("raw/raw.json", "{}")),
+    Case("sensors-convert-existing", ("sensors", "convert", "raw", "--out", "data"),
+         ("--out", "'data'", "--force"), data=True),
+    Case("sensors-figures-existing", ("sensors", "figures", "raw", "--out", "sf"),
+         ("--out", "fig_b1_roll.png", "--force"), file("sf/fig_b1_roll.png")),
+    # simulate: sizes, speeds, pulses, gains.
+    Case("simulate-duration-memory", SIM[:-1] + ("1e7", "--out", "a.csv"),
+         ("--duration", "10000000.0", "of memory")),
+    Case("simulate-duration-inf", SIM[:-1] + ("inf", "--out", "a.csv"),
+         ("--duration", "inf", "finite")),
+    Case("simulate-duration-one-step", SIM[:-1] + ("0.001", "--out", "a.csv"),
+         ("--duration", "0.001", "two 5 ms steps")),
+    *[Case(f"simulate-speed-{v}", SIM[:3] + (f"--speed={v}",) + SIM[5:] + ("--out", "a.csv"),
+           ("--speed", shown, "0 < v <= 20 m/s"))
+      for v, shown in (("-3", "-3.0"), ("0", "0.0"), ("1e9", "1000000000.0"))],
+    Case("simulate-speed-nan", SIM[:3] + ("--speed=nan",) + SIM[5:] + ("--out", "a.csv"),
+         ("--speed", "nan", "finite")),
+    Case("simulate-pulse-after-end", SIM[:6] + ("--pulse", "100,0.2,5", "--duration", "3",
+                                                "--out", "a.csv"),
+         ("--pulse", "'100,0.2,5'", "before the end of the run")),
+    Case("simulate-pulse-huge", SIM[:6] + ("--pulse=1e300,0.2,0.5", "--duration", "3", "--out",
+                                           "a.csv"),
+         ("--pulse AMPLITUDE", "1e+300", "1000 N")),
+    Case("simulate-pulse-zero", SIM[:6] + ("--pulse", "0,0.2,0.5", "--duration", "3", "--out",
+                                           "a.csv"),
+         ("--pulse", "0,0.2,0.5", "not zero")),
+    Case("simulate-unstable", SIM[:5] + ("--gains=-1000,1,1,1,1,1",) + SIM[6:-1]
+         + ("30", "--out", "a.csv"), ("simulated", "UNSTABLE", "nothing was written")),
+    Case("simulate-gains-1e150", SIM[:5] + ("--gains=1e150,1,1,1,1,1",) + SIM[6:]
+         + ("--out", "a.csv"), ("simulated", "UNSTABLE", "nothing was written")),
+    Case("simulate-gains-nan", SIM[:5] + ("--gains=nan,1,1,1,1,1",) + SIM[6:]
+         + ("--out", "a.csv"), ("--gains K_phidot", "nan", "finite")),
+    # eig: speeds outside 0..20 m/s.
+    Case("eig-negative-speeds", ("eig", "--bicycle", "steer-by-wire", "--speeds=-5:5:0.5"),
+         ("--speeds START", "-5.0", "0 <= v <= 20 m/s")),
+    Case("eig-too-fast", ("eig", "--bicycle", "benchmark", "--speeds=0:1e6:1000"),
+         ("--speeds STOP", "1000000.0", "0 <= v <= 20 m/s")),
+    # data synth: sizes estimated first.
+    Case("synth-duration-memory", ("data", "synth", "--kind", "lateral", "--duration", "1e9",
+                                   "--out", "ds"), ("--duration", "1000000000.0", "of memory")),
+    Case("synth-riders-disk", ("data", "synth", "--kind", "lateral", "--riders", "100000000",
+                               "--out", "ds"), ("--riders", "100000000", "free on the disk")),
+    Case("synth-duration-inf", ("data", "synth", "--kind", "lateral", "--duration", "inf",
+                                "--out", "ds"), ("--duration", "inf", "finite")),
+    Case("sensors-synth-duration-memory", ("sensors", "synth", "raw", "--duration", "1e9"),
+         ("--duration", "1000000000.0", "of memory")),
+    Case("sensors-synth-rides-disk", ("sensors", "synth", "raw", "--rides", "100000000"),
+         ("--rides", "100000000", "free on the disk")),
+    # Manifests that break Python's JSON parser.
+    Case("manifest-5000-digit-integer", ("data", "check", "{data}"),
+         ("manifest", "manifest.json", "digits"),
+         manifest_text('{"format": "bikeopt-dataset", "version": ' + "9" * 5000 + "}"),
+         data=True),
+    Case("manifest-nested-100000-deep", ("data", "check", "{data}"),
+         ("manifest", "manifest.json", "nested"), manifest_text("[" * 100_000 + "]" * 100_000),
+         data=True),
+    # Datasets: one file twice, links out of the folder, implausible values.
+    Case("dataset-dot-path-twice", ("data", "check", "{data}"),
+         ("runs[2].file", "runs/", "a file of its own"), manifest_edit(duplicate_with_dot),
+         data=True),
+    Case("dataset-link-to-system-file", ("data", "check", "{data}", "--no-checksums"),
+         ("file", "runs/", "link to a file outside"), first_run_links_to("/etc/passwd"),
+         data=True, style="check", after=passwd_not_echoed),
+    Case("dataset-runs-folder-is-link", ("data", "check", "{data}"),
+         ("file", "runs/", "link to a file outside"), runs_folder_outside, data=True,
+         style="check"),
+    Case("dataset-value-1e300", ("data", "check", "{data}"),
+         ("column 'phi', row 4", "1e+300", "1.5708 rad"), run_value("phi", "1e300", {4}),
+         data=True, style="check"),
+    Case("fir-value-1e300", ("fir", "{data}", "--out", "fo", "--no-progress"),
+         ("column 'T_delta', row 7", "-1e+300", "100 N m"), run_value("T_delta", "-1e300", {7}),
+         data=True),
+    # The FIR progress bar: absent with --no-progress; otherwise ended before the error.
+    Case("fir-no-progress", ("fir", "{data}", "--out", "fo", "--no-progress"),
+         ("w", "'all zeros'", "not identically zero"), run_value("w", "0"), data=True),
+    Case("fir-progress-then-error", ("fir", "{data}", "--out", "fo"),
+         ("w", "'all zeros'", "not identically zero"), run_value("w", "0"), data=True,
+         style="progress"),
+]
