@@ -11,9 +11,8 @@ bikeopt does not own is destroyed:
 - an existing regular file is replaced only where overwriting is allowed. Library calls allow it
   (a batch rewrites its own files); a command allows it only with ``--force``, by running under
   :func:`overwrite_allowed`;
-- without overwriting, the finished temporary file is moved into place with a hard link, which
-  fails when the name exists: nothing is replaced even if another process creates the name
-  while bikeopt is writing.
+- without overwriting, the finished file is hard-linked into place, which fails when the name
+  exists: nothing is replaced even if another process creates the name meanwhile.
 """
 
 from __future__ import annotations
@@ -34,7 +33,6 @@ import numpy as np
 from bikeopt.errors import BikeoptInputError
 
 _OVERWRITE = contextvars.ContextVar("bikeopt_overwrite", default=True)
-
 _KINDS = ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a folder"),
           (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
           (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))
@@ -48,7 +46,6 @@ def temporary_name(path: Path) -> Path:
     Parameters
     ----------
     path : Path
-        The file that will be written.
 
     Returns
     -------
@@ -59,16 +56,14 @@ def temporary_name(path: Path) -> Path:
 
 @contextlib.contextmanager
 def overwrite_allowed(allowed: bool):
-    """Within this block, writes without an explicit ``overwrite`` replace existing regular
-    files only if ``allowed`` (a command's ``--force``).
+    """A block in which writes replace existing regular files only if ``allowed``.
+
+    It sets the default of every write without an explicit ``overwrite`` (a command's
+    ``--force``).
 
     Parameters
     ----------
     allowed : bool
-
-    Yields
-    ------
-    None
     """
     token = _OVERWRITE.set(bool(allowed))
     try:
@@ -248,9 +243,8 @@ def atomic_write_text(path, text: str, durable: bool = False, *,
     ----------
     path : str or Path
     text : str
-    durable : bool
-    overwrite : bool, optional
-    field : str
+    durable, overwrite, field
+        As for :func:`atomic_write_bytes`.
 
     Returns
     -------
@@ -268,8 +262,8 @@ def write_json(path, obj, durable: bool = False, *, overwrite: bool | None = Non
     path : str or Path
     obj : object
         JSON-serialisable.
-    durable : bool
-    overwrite : bool, optional
+    durable, overwrite
+        As for :func:`atomic_write_bytes`.
 
     Returns
     -------
@@ -287,8 +281,8 @@ def write_csv(path, columns: dict, *, overwrite: bool | None = None,
     ----------
     path : str or Path
     columns : dict of str -> array_like, shape (N,)
-    overwrite : bool, optional
-    field : str
+    overwrite, field
+        As for :func:`atomic_write_bytes`.
 
     Returns
     -------
@@ -362,8 +356,9 @@ def inside(path, folder) -> bool:
 
 
 def files_named_by(folder, manifest_name: str) -> list[Path]:
-    """Regular files inside ``folder`` that its manifest names (and the JSON files it names
-    name in turn): the files a previous bikeopt run wrote there, which ``--force`` may remove.
+    """Regular files inside ``folder`` that its manifest names, and so on through named JSON.
+
+    These are the files a previous bikeopt run wrote there, which ``--force`` may remove.
 
     An unreadable manifest names nothing.
 

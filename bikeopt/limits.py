@@ -39,7 +39,20 @@ the perturbation kind (``w/lateral``, ``w/steering``)."""
 
 
 def plausible_limit(channel: str, kind: str = "lateral") -> tuple[float, str, str]:
-    """``(limit, unit, reason)`` of a channel (:data:`PLAUSIBLE`)."""
+    """``(limit, unit, reason)`` of a channel (:data:`PLAUSIBLE`).
+
+    Parameters
+    ----------
+    channel : str
+        A signal of :data:`bikeopt.data.format.SIGNALS`.
+    kind : {"lateral", "steering"}
+        The perturbation kind (it sets the unit and limit of ``w``).
+
+    Returns
+    -------
+    limit : float
+    unit, reason : str
+    """
     return PLAUSIBLE[f"w/{kind}" if channel == "w" else channel]
 
 
@@ -49,6 +62,21 @@ def check_speed(field: str, value: float, allow_zero: bool = False,
 
     Simulations need ``v > 0``: at rest steering produces no roll moment, so no rider can
     balance, and the models describe forward riding only. Eigenvalues exist at ``v = 0``.
+
+    Parameters
+    ----------
+    field : str
+        The option, for the error.
+    value : float
+        The speed [m/s].
+    allow_zero : bool
+        Accept ``v = 0``.
+    where : str, optional
+        Context of the error.
+
+    Returns
+    -------
+    float
     """
     v = require_finite(field, value, where)
     low_ok = v >= 0 if allow_zero else v > 0
@@ -62,8 +90,14 @@ def check_speed(field: str, value: float, allow_zero: bool = False,
 
 
 def memory_budget() -> int:
-    """Bytes a single job may plan to use: half the memory the system reports available
-    (``MemAvailable`` of /proc/meminfo; 4 GiB where that is unknown)."""
+    """Bytes a single job may plan to use: half the memory the system reports available.
+
+    That is half of ``MemAvailable`` of /proc/meminfo, or 4 GiB where it is unknown.
+
+    Returns
+    -------
+    int
+    """
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -75,7 +109,16 @@ def memory_budget() -> int:
 
 
 def free_disk(path) -> int:
-    """Free bytes on the file system that holds ``path`` (or its nearest existing folder)."""
+    """Free bytes on the file system that holds ``path`` (or its nearest existing folder).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    int
+    """
     p = Path(os.path.abspath(path))
     while not p.exists() and p != p.parent:
         p = p.parent
@@ -86,7 +129,17 @@ def free_disk(path) -> int:
 
 
 def size_text(n: float) -> str:
-    """Bytes for a message, in decimal units: ``"23.4 GB"``."""
+    """Bytes for a message, in decimal units: ``"23.4 GB"``.
+
+    Parameters
+    ----------
+    n : float
+        Bytes.
+
+    Returns
+    -------
+    str
+    """
     if n < 1000:
         return f"{int(n)} B"
     for unit in ("kB", "MB", "GB", "TB"):
@@ -97,9 +150,19 @@ def size_text(n: float) -> str:
 
 
 def check_memory(field: str, value, memory: float, what: str) -> None:
-    """Refuse a job whose estimated peak ``memory`` [bytes] exceeds :func:`memory_budget`;
-    ``field`` and ``value`` name the option that sets the size, ``what`` describes the job
-    (``"2e9 steps of 5 ms"``)."""
+    """Refuse a job whose estimated peak memory exceeds :func:`memory_budget`.
+
+    Parameters
+    ----------
+    field : str
+        The option that sets the size.
+    value : object
+        Its value.
+    memory : float
+        Estimated peak memory [bytes].
+    what : str
+        The job, for the message (``"2e9 steps of 5 ms"``).
+    """
     budget = memory_budget()
     if not memory <= budget:
         raise BikeoptInputError(field, value, f"a smaller job: {what} need about "
@@ -108,7 +171,21 @@ def check_memory(field: str, value, memory: float, what: str) -> None:
 
 
 def check_disk(field: str, value, disk: float, folder, what: str) -> None:
-    """Refuse a job that would write more than the free space on the disk of ``folder``."""
+    """Refuse a job that would write more than the free space on the disk of ``folder``.
+
+    Parameters
+    ----------
+    field : str
+        The option that sets the size.
+    value : object
+        Its value.
+    disk : float
+        Estimated bytes written.
+    folder : str or Path
+        Where the output goes.
+    what : str
+        The job, for the message.
+    """
     free = free_disk(folder)
     if not disk <= free:
         raise BikeoptInputError(field, value, f"a smaller job: {what} write about "
@@ -117,6 +194,16 @@ def check_disk(field: str, value, disk: float, folder, what: str) -> None:
 
 
 def check_fits(field: str, value, memory: float, disk: float, folder, what: str) -> None:
-    """:func:`check_memory` and :func:`check_disk` for one option."""
+    """:func:`check_memory` and :func:`check_disk` for one option.
+
+    Parameters
+    ----------
+    field : str
+    value : object
+    memory, disk : float
+        Estimated peak memory and bytes written.
+    folder : str or Path
+    what : str
+    """
     check_memory(field, value, memory, what)
     check_disk(field, value, disk, folder, what)

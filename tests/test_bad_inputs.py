@@ -162,11 +162,11 @@ def test_a_name_created_while_writing_is_not_replaced(tmp_path, monkeypatch):
 
 
 def test_synth_help_gives_the_defaults_of_the_code(tmp_path):
-    from bikeopt.data.synthetic import DEFAULT_RIDERS, REMNANT_STD, SPREAD, SynthSettings
+    from bikeopt.data.synthetic import REMNANT_STD, SPREAD, SynthSettings, default_settings
 
     text = " ".join(bikeopt(["data", "synth", "--help"], tmp_path, tmp_path).stdout.split())
     assert (f"default {REMNANT_STD['lateral']:g} lateral, {REMNANT_STD['steering']:g} "
             "steering") in text
-    assert f"default {DEFAULT_RIDERS['lateral']} lateral" in text
+    assert f"default {default_settings('lateral').riders} lateral" in text
     assert f"default {SPREAD['lateral']:g} relative" in text
     assert f"seconds per run (default {SynthSettings.duration:g})" in text

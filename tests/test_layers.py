@@ -17,8 +17,8 @@ from setuptools import find_packages
 
 ROOT = Path(__file__).resolve().parents[1]
 
-BASE = {"bikeopt", "bikeopt.errors", "bikeopt.io", "bikeopt.runtime", "bikeopt.parallel",
-        "bikeopt.products", "bikeopt.thesis", "bikeopt.thesis.published"}
+BASE = {"bikeopt", "bikeopt.errors", "bikeopt.io", "bikeopt.limits", "bikeopt.runtime",
+        "bikeopt.parallel", "bikeopt.products", "bikeopt.thesis", "bikeopt.thesis.published"}
 LAYERS = [("base", None), ("model", "bikeopt.model"), ("loop", "bikeopt.loop"),
           ("data", ("bikeopt.data", "bikeopt.nonparametric", "bikeopt.sensors")),
           ("estimation", "bikeopt.estimation"), ("plots", "bikeopt.plots"),

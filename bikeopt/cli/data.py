@@ -66,8 +66,8 @@ class _SynthHelp(argparse.HelpFormatter):
         from bikeopt.data import synthetic as syn
 
         return text.format(
-            riders_lateral=syn.DEFAULT_RIDERS["lateral"],
-            riders_steering=syn.DEFAULT_RIDERS["steering"], seed=syn.DEFAULT_SEED,
+            riders_lateral=syn.default_settings("lateral").riders,
+            riders_steering=syn.default_settings("steering").riders, seed=syn.DEFAULT_SEED,
             duration=syn.SynthSettings.duration, spread_lateral=syn.SPREAD["lateral"],
             spread_steering=syn.SPREAD["steering"], remnant_lateral=syn.REMNANT_STD["lateral"],
             remnant_steering=syn.REMNANT_STD["steering"])

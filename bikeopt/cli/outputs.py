@@ -24,14 +24,33 @@ from bikeopt.io import check_target, overwrite_allowed, path_kind
 
 
 def add_force(parser, what: str = "output files") -> None:
-    """The ``--force`` option of a writing command."""
+    """Add the ``--force`` option of a writing command.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser.
+    what : str
+        What ``--force`` replaces, for the help text.
+    """
     parser.add_argument("--force", action="store_true",
                         help=f"replace {what} that already exist (regular files only; links, "
                         "folders and devices are never replaced)")
 
 
 def policy(args):
-    """The overwrite setting of a command: ``with policy(args): ...`` around its writes."""
+    """The overwrite setting of a command: ``with policy(args): ...`` around its writes.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``args.force``; absent means False).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        :func:`bikeopt.io.overwrite_allowed` with ``--force``.
+    """
     return overwrite_allowed(bool(getattr(args, "force", False)))
 
 
@@ -116,7 +135,20 @@ def plot_output(text: str | None, force: bool, field: str = "--plot",
                 other: Path | None = None) -> Path | None:
     """:func:`file_output` for a figure (a format matplotlib writes); None passes through.
 
-    ``other`` is a second output of the command, which the figure must not overwrite.
+    Parameters
+    ----------
+    text : str or None
+        The option's value.
+    force : bool
+        ``--force``.
+    field : str
+        The option's name.
+    other : Path, optional
+        A second output of the command, which the figure must not overwrite.
+
+    Returns
+    -------
+    Path or None
     """
     if text is None:
         return None

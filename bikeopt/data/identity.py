@@ -14,6 +14,7 @@ from pathlib import Path
 
 from bikeopt.data.manifest import MANIFEST, read_manifest
 from bikeopt.errors import BikeoptInputError
+from bikeopt.io import inside
 from bikeopt.products import file_sha256, save_hash_memo
 
 
@@ -37,6 +38,10 @@ def dataset_digest(path) -> str:
         file = folder / entry.file
         if not file.is_file():
             raise BikeoptInputError("file", entry.file, f"an existing run file ({file})",
+                                    str(folder / MANIFEST))
+        if not inside(file, folder):  # never hash (or hang on) a file outside the dataset
+            raise BikeoptInputError("file", entry.file, "a file inside the dataset folder (it "
+                                    "is a link to a file outside, which bikeopt does not read)",
                                     str(folder / MANIFEST))
         digest.update(f"\n{entry.run_id}\n{entry.file}\n{file_sha256(file)}".encode())
     save_hash_memo()

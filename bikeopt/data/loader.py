@@ -196,8 +196,9 @@ def _read_truth(folder: Path, manifest: Manifest):
 
 
 def read_run_bytes(folder: Path, entry: RunEntry, verify_checksum: bool = True) -> bytes:
-    """The bytes of a run's file, after checking it exists inside the dataset folder (links
-    resolved) and matches its checksum.
+    """The bytes of a run's file, checked to lie inside the dataset folder and to match.
+
+    The file must exist inside the folder once links are resolved, and match its checksum.
 
     Parameters
     ----------

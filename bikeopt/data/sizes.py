@@ -44,8 +44,22 @@ def check_size(settings, suffix: str, workers: int, folder,
                fields: tuple = ("riders", "duration")) -> None:
     """Refuse a generation that would not fit in memory or on the disk of ``folder``.
 
-    ``fields`` name the rider count and the duration in the error (``--riders``, ...): memory
-    grows with the duration of a run, disk with riders times duration.
+    Parameters
+    ----------
+    settings : bikeopt.data.synthetic.SynthSettings
+    suffix : {".npy", ".csv"}
+    workers : int
+        Processes generating at the same time.
+    folder : str or Path
+        Where the dataset goes.
+    fields : tuple of str
+        Names of the rider count and the duration in the error (``--riders``, ...): memory
+        grows with the duration of a run, disk with riders times duration.
+
+    Raises
+    ------
+    BikeoptInputError
+        With the estimate and what is available.
     """
     memory, disk = estimate(settings, suffix, workers)
     n_runs = settings.riders * len(settings.speeds) * len(settings.conditions)

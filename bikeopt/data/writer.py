@@ -1,8 +1,9 @@
 """Write datasets: run files, ground truth and the manifest, each file atomically.
 
 Every file is written to a temporary name and moved into place (:mod:`bikeopt.io`: links and
-special files are never replaced), and the manifest is written last: a generation that is killed half-way leaves a folder without a
-manifest (or with the previous manifest removed first), never a dataset that looks complete.
+special files are never replaced), and the manifest is written last: a generation that is
+killed half-way leaves a folder without a manifest (or with the previous manifest removed
+first), never a dataset that looks complete.
 """
 
 from __future__ import annotations
@@ -128,11 +129,11 @@ def check_folder(path, overwrite: bool, field: str = "path", owned=(MANIFEST, TR
 
 def prepare_folder(path, overwrite: bool, owned=(MANIFEST, TRUTH),
                    subfolders=("runs", TRUTH_DIR), manifest: str = MANIFEST) -> None:
-    """Make ``path`` ready for a new dataset (or raw folder), destroying nothing bikeopt did not
-    write (docs/limits.md, "Overwrite rules").
+    """Make ``path`` ready for a new dataset (or raw folder), destroying nothing foreign.
 
-    After :func:`check_folder`, with ``overwrite`` the previous manifest is removed first (a
-    killed generation never looks complete), then the regular files it named inside the folder
+    Nothing bikeopt did not write is removed (docs/limits.md, "Overwrite rules"). After
+    :func:`check_folder`, with ``overwrite`` the previous manifest is removed first (a killed
+    generation never looks complete), then the regular files it named inside the folder
     (:func:`bikeopt.io.files_named_by`); any other file stays.
 
     Parameters
