@@ -8,7 +8,7 @@ import pytest
 from bikeopt import __version__
 from bikeopt.cli.main import main
 from bikeopt.data import load_dataset, synthetic
-from bikeopt.data.resample import resample
+from bikeopt.data.resample import resample, step_mean
 from bikeopt.nonparametric.store import FirResults
 
 
@@ -55,8 +55,9 @@ def test_fir_nonparametric_outputs_are_the_stored_median_irfs_convolved_with_w(f
                 np.testing.assert_allclose(outputs[run.run_id]["phi"],
                                            resample(y, run.sample_rate, 200.0),
                                            rtol=0, atol=1e-9 * np.abs(y).max())
+                # The perturbation is the models' zero-order-hold input: its step means.
                 np.testing.assert_allclose(outputs[run.run_id]["w"],
-                                           resample(run["w"], run.sample_rate, 200.0))
+                                           step_mean(run["w"], run.sample_rate, 200.0))
 
 
 @pytest.mark.slow
