@@ -48,7 +48,6 @@ import bikeopt
 # entry.
 EXCLUDED = [
     "bikeopt/data/synthetic.py",  # being split by a helper
-    "bikeopt/cli/fir.py",  # being edited by a helper
 ]
 
 REQUIRED = ("GL08", "SS01", "SS06", "PR01", "PR02", "PR10")

@@ -3,25 +3,29 @@ outputs (thesis 2.3.4, 3.2 steps 1-4)."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from bikeopt.cli.outputs import add_force
-
-DEFAULT_PREFIX = "default:"
-
-
-def names(text: str) -> tuple[str, ...]:
-    """Comma-separated signal names."""
-    parts = tuple(p.strip() for p in text.split(",") if p.strip())
-    if not parts:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of names")
-    return parts
+from bikeopt.cli.common import names
+from bikeopt.cli.outputs import add_force, folder_output, policy
+from bikeopt.data import load_dataset
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.experiment import dataset_path
+from bikeopt.nonparametric.groups import analyse_riders
+from bikeopt.nonparametric.identify import FirSettings, identify_runs
+from bikeopt.nonparametric.results import IRFS, NONPARAMETRIC, SUMMARY, write_results
+from bikeopt.nonparametric.riders import MeanRider
+from bikeopt.plots import save
+from bikeopt.plots.nonparametric import fir_vaf_boxplot, mean_irfs, rider_irfs
 
 
 def add_dataset_arguments(p) -> None:
-    """The dataset and FIR options shared by ``bikeopt fir`` and ``bikeopt haptics``."""
+    """The dataset and FIR options shared by ``bikeopt fir`` and ``bikeopt haptics``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    """
     p.add_argument("dir", metavar="DIR", help="dataset folder (holding manifest.json), or "
                    "default:lateral / default:steering for the built-in synthetic dataset")
     p.add_argument("--out", required=True, metavar="OUT", help="output folder")
@@ -40,6 +44,12 @@ def add_dataset_arguments(p) -> None:
 
 
 def register(sub) -> None:
+    """Add the ``fir`` subcommand to ``sub``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
     p = sub.add_parser("fir", help="FIR impulse responses, median riders, non-parametric "
                                    "outputs",
                        description="Identify the impulse responses from the perturbation to "
@@ -58,38 +68,65 @@ def register(sub) -> None:
 
 
 def open_dataset(text: str):
-    """Load the dataset named on the command line (a folder or ``default:KIND``)."""
-    from bikeopt.data import default_dataset, load_dataset
-    from bikeopt.errors import BikeoptInputError
+    """The dataset named on the command line (a folder or ``default:KIND``), loaded.
 
-    if text.startswith(DEFAULT_PREFIX) and not Path(text).exists():
-        kind = text[len(DEFAULT_PREFIX):]
-        if kind not in ("lateral", "steering"):
-            raise BikeoptInputError("DIR", text, "a dataset folder, default:lateral or "
-                                    "default:steering")
-        return default_dataset(kind)
-    if not Path(text).is_dir():
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    Dataset
+    """
+    if not text.startswith("default:") and not Path(text).is_dir():
         raise BikeoptInputError("DIR", text, "an existing dataset folder (or default:lateral)")
-    return load_dataset(text)
+    return load_dataset(dataset_path(text))
 
 
-def settings_from(args, outputs):
-    from bikeopt.nonparametric.identify import FirSettings
+def settings_from(args, outputs) -> FirSettings:
+    """The FIR settings of the command line.
 
+    Parameters
+    ----------
+    args : argparse.Namespace
+    outputs : tuple of str
+        Signals to identify.
+
+    Returns
+    -------
+    FirSettings
+    """
     return FirSettings(length=args.length, outputs=outputs, vaf_threshold=args.threshold,
                        exclusion_outputs=args.exclusion_outputs, cutoff=args.cutoff,
                        method=args.method)
 
 
 def check_out(args, files=(), patterns=()) -> Path:
-    """``--out`` checked before any work: a folder (new, or one whose files named here are
-    free or, with ``--force``, regular files); see :mod:`bikeopt.cli.outputs`."""
-    from bikeopt.cli.outputs import folder_output
+    """``--out`` checked before any work (:func:`bikeopt.cli.outputs.folder_output`).
 
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With ``out`` and ``force``.
+    files : sequence of str
+        Files the command writes in the folder.
+    patterns : sequence of str
+        Glob patterns of files it may write.
+
+    Returns
+    -------
+    Path
+    """
     return folder_output(args.out, args.force, "--out", files, patterns)
 
 
 def print_exclusions(firset) -> None:
+    """Print how many runs were identified and why each excluded one was.
+
+    Parameters
+    ----------
+    firset : FirSet
+    """
     excluded = firset.exclusions
     print(f"  runs: {len(firset.runs)} identified, {len(excluded)} excluded "
           f"(FIR fit VAF < {firset.settings.vaf_threshold:g} %)")
@@ -98,12 +135,16 @@ def print_exclusions(firset) -> None:
 
 
 def run(args) -> int:
-    from bikeopt.cli.outputs import policy
-    from bikeopt.errors import BikeoptInputError
-    from bikeopt.nonparametric.groups import analyse_riders
-    from bikeopt.nonparametric.identify import identify_runs
-    from bikeopt.nonparametric.results import IRFS, NONPARAMETRIC, SUMMARY, write_results
+    """Identify, analyse and write the results (and figures).
 
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+    """
     if args.np_rate < 0:
         raise BikeoptInputError("--np-rate", args.np_rate, "a rate >= 0 Hz (0: the data's)")
     figures = () if args.no_figures else ("figures/fir-vaf.png",)
@@ -133,11 +174,20 @@ def run(args) -> int:
 
 
 def write_figures(folder: Path, firset, analysis, kind: str) -> dict:
-    """Fig. 4.3 (fit VAFs), Fig. 4.4 (rider IRFs per group), Fig. 2.4-style mean bands."""
-    from bikeopt.nonparametric.riders import MeanRider
-    from bikeopt.plots import save
-    from bikeopt.plots.nonparametric import fir_vaf_boxplot, mean_irfs, rider_irfs
+    """Fig. 4.3 (fit VAFs), Fig. 4.4 (rider IRFs per group), Fig. 2.4-style mean bands.
 
+    Parameters
+    ----------
+    folder : Path
+    firset : FirSet
+    analysis : RiderAnalysis
+    kind : {"lateral", "steering"}
+
+    Returns
+    -------
+    dict
+        Role -> path written.
+    """
     lags = firset.runs[0].lags
     outputs = firset.settings.outputs
     paths = {"fig-fir-vaf": save(fir_vaf_boxplot(firset, firset.settings.exclusion_outputs),

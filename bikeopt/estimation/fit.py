@@ -112,10 +112,13 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     bound = np.array([g in unc.at_bound for g in cost.free])
     use_meat = meat is not None and settings.scores != "fit"
     measured = meat if use_meat else None
-    methods = {"parametric": intervals.model_based(cost, theta, H, lower, upper, bound,
-                                                   meat=measured, profile=settings.profile),
-               "sandwich": intervals.sandwich(cost, theta, H, lower, upper, bound, m,
-                                              meat=measured, profile=settings.profile),
+    # Profiles (a few IPOPT solves per gain at a bound) only for the method of interval_95.
+    methods = {"parametric": intervals.model_based(
+                   cost, theta, H, lower, upper, bound, meat=measured,
+                   profile=settings.profile and settings.interval == "parametric"),
+               "sandwich": intervals.sandwich(
+                   cost, theta, H, lower, upper, bound, m, meat=measured,
+                   profile=settings.profile and settings.interval == "sandwich"),
                "white": intervals.classical(unc, theta, "white"),
                "thesis": intervals.classical(unc, theta, "thesis")}
     chosen = methods[settings.interval]

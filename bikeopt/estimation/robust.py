@@ -166,7 +166,9 @@ FIXED_B_GRID = 1000
 
 @functools.lru_cache(maxsize=256)
 def _fixed_b(run_lengths: tuple, kernel: str, bandwidth: float, level: float) -> float:
-    return fixed_b_critical_value(run_lengths, kernel, bandwidth, level)
+    # 2000 draws (0.1 s) keep the value within about 0.05 of the converged one; intervals of
+    # a fit need no more (docs/uncertainty.md).
+    return fixed_b_critical_value(run_lengths, kernel, bandwidth, level, n_draws=2000)
 
 
 def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: float = 0.95,

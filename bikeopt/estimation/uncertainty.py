@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.multistart import bounds, run_start
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,9 +31,14 @@ class Uncertainty:
     Attributes
     ----------
     names : tuple of str
+        Parameter names.
+    theta : ndarray, shape (p,)
+        The estimate.
     thesis_cov, asymptotic_cov : ndarray, shape (p, p)
-        NaN rows and columns for parameters at a bound.
+        Eq. 3.14's ``V_N H^-1`` and the white-noise ``2 V_N / (m - p) H^-1``; NaN rows and
+        columns for parameters at a bound.
     at_bound : tuple of str
+        Parameters at a bound.
     hessian_condition : float
         Condition number of the reduced Hessian.
     """
@@ -55,20 +61,35 @@ class Uncertainty:
 
     @property
     def cv_asymptotic(self) -> dict:
+        """Eq. 3.16 with the white-noise covariance."""
         return self._cv(self.asymptotic_cov)
 
     @property
     def std_asymptotic(self) -> dict:
+        """Standard deviations of the white-noise covariance."""
         return dict(zip(self.names, map(float, np.sqrt(np.diag(self.asymptotic_cov))),
                         strict=True))
 
     @property
     def std_thesis(self) -> dict:
+        """Standard deviations of eq. 3.14's covariance."""
         return dict(zip(self.names, map(float, np.sqrt(np.diag(self.thesis_cov))), strict=True))
 
 
 def at_bounds(theta, lower, upper, rtol=1e-6, atol=1e-8) -> np.ndarray:
-    """Which parameters sit at (or within tolerance of) a bound."""
+    """Which parameters sit at (or within tolerance of) a bound.
+
+    Parameters
+    ----------
+    theta, lower, upper : array_like, shape (p,)
+        Values and bounds (may be infinite).
+    rtol, atol : float
+        Tolerance ``atol + rtol * max(1, |theta|)``.
+
+    Returns
+    -------
+    ndarray of bool, shape (p,)
+    """
     theta, lower, upper = (np.asarray(a, dtype=float) for a in (theta, lower, upper))
     tol = atol + rtol * np.maximum(1.0, np.abs(theta))
     return (np.abs(theta - lower) <= tol) | (np.abs(upper - theta) <= tol)
@@ -91,6 +112,10 @@ def covariances(names, theta, value: float, hessian, n_residuals: int, lower=Non
         Number of weighted residuals ``m`` in ``V_N = r'r / N``.
     lower, upper : array_like, shape (p,), optional
         Bounds, to detect parameters at a bound.
+
+    Returns
+    -------
+    Uncertainty
     """
     theta = np.asarray(theta, dtype=float)
     H = np.asarray(hessian, dtype=float)
@@ -138,7 +163,17 @@ class MonteCarlo:
     failed: int
 
     def ratio(self, which: str = "asymptotic") -> dict:
-        """Predicted over observed standard deviation, by parameter."""
+        """Predicted over observed standard deviation, by parameter.
+
+        Parameters
+        ----------
+        which : {"asymptotic", "thesis"}
+            The predicted standard deviations compared.
+
+        Returns
+        -------
+        dict
+        """
         pred = self.asymptotic_std if which == "asymptotic" else self.thesis_std
         return {n: pred[n] / self.observed_std[n] for n in self.names}
 
@@ -158,9 +193,13 @@ def monte_carlo(cost_factory, truth, noise_std: dict, n_realizations: int, seed:
         Standard deviation of white measurement noise per fitted channel [rad].
     n_realizations : int
     seed : int
-    """
-    from bikeopt.estimation.multistart import bounds, run_start
+    ipopt_options : dict, optional
+        For the refits.
 
+    Returns
+    -------
+    MonteCarlo
+    """
     rng = np.random.default_rng(seed)
     truth = np.asarray(truth, dtype=float)
     rows, asym, thes, failed = [], [], [], 0
