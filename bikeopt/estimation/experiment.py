@@ -139,7 +139,12 @@ class Experiment:
         path = dataset_path(self.dataset)
         digest = dataset_digest(path)
         if self.fir is not None:
-            fir = FirResults.open(self.fir, digest).folder
+            given = FirResults.open(self.fir, digest)
+            # A folder the user handed in is checked whole here, so a damaged file stops the
+            # batch before it starts rather than failing every task.
+            for name in ("irfs.npz", "nonparametric.npz"):
+                given.file(name)
+            fir = given.folder
         else:
             fir = fir_results(path, digest=digest).folder
         return DataProducts(dataset=digest, path=str(path), fir=str(fir))
@@ -243,8 +248,9 @@ class Experiment:
 
 
 def _vafs(run: dict) -> str:
-    return ", ".join(f"VAF_{k} {v:.1f} %" for k, v in run["fit_vaf_percent"].items()
-                     if v is not None)
+    # An all-zero output has no VAF (0/0); say so rather than leave the run unexplained.
+    return ", ".join(f"VAF_{k} {v:.1f} %" if v is not None else f"VAF_{k} undefined"
+                     for k, v in run["fit_vaf_percent"].items())
 
 
 def recorded_run(products: DataProducts, run_id: str):
