@@ -54,10 +54,6 @@ EXCLUDED = [
     "bikeopt/cli/compare.py",
     "bikeopt/cli/reproduce.py",
     "bikeopt/cli/fir.py",
-    "bikeopt/data/default.py",
-    "bikeopt/data/synthetic.py",
-    "bikeopt/data/recording.py",
-    "bikeopt/data/population.py",
     "bikeopt/loop/*",
     "bikeopt/io.py",
 ]

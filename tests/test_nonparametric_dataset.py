@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bikeopt.data import Dataset, Run, default_dataset, load_dataset, recording, synthetic
+from bikeopt.data import SIGNALS, Dataset, Run, default_dataset, load_dataset, recording, synthetic
 from bikeopt.errors import BikeoptInputError
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.nonparametric.filters import filter_irf
@@ -48,7 +48,7 @@ def clean(tmp_path_factory):
     """Two riders at 5.7 m/s, both conditions, no remnant and no sensor noise."""
     settings = synthetic.default_settings(
         "lateral", riders=2, speeds=(5.7,), remnant_std=0.0,
-        sensor_std={name: 0.0 for name in synthetic.SIGNALS})
+        sensor_std={name: 0.0 for name in SIGNALS})
     path = synthetic.synthesize(settings, tmp_path_factory.mktemp("clean") / "data")
     return load_dataset(path)
 
@@ -206,7 +206,7 @@ def test_settings_reject_unknown_vaf_form():
 
 def test_identify_run_rejects_an_irf_longer_than_the_run():
     t = np.arange(1000) / 1000.0
-    signals = {name: np.sin(t * (i + 1)) for i, name in enumerate(synthetic.SIGNALS)}
+    signals = {name: np.sin(t * (i + 1)) for i, name in enumerate(SIGNALS)}
     signals["speed"] = np.full(t.size, 3.6)
     run = Run(run_id="short", rider="r", speed=3.6, condition="haptics-on",
               perturbation="lateral", subset="train", sample_rate=1000.0, time=t,
@@ -218,7 +218,7 @@ def test_identify_run_rejects_an_irf_longer_than_the_run():
 def test_haptics_analysis_needs_both_conditions():
     t = np.arange(5000) / 1000.0
     rng = np.random.default_rng(0)
-    signals = {name: rng.standard_normal(t.size) for name in synthetic.SIGNALS}
+    signals = {name: rng.standard_normal(t.size) for name in SIGNALS}
     runs = tuple(Run(run_id=f"r{i}", rider=f"r{i}", speed=3.6, condition="haptics-on",
                      perturbation="lateral", subset="train", sample_rate=1000.0, time=t,
                      signals=signals) for i in range(2))

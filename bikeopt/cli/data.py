@@ -34,6 +34,10 @@ def register(sub) -> None:
                    "for lateral, 1 x Table 4.1's SD for steering)")
     s.add_argument("--remnant", type=float, metavar="STD", help="remnant standard deviation "
                    "on the neural command [N m] (default 2 lateral, 1 steering)")
+    s.add_argument("--model", choices=["zero-delay", "variable-delay", "vdrop", "dop",
+                                       "cocontraction"],
+                   help="rider model of the generated riders, with its thesis table's gains "
+                   "(default vdrop lateral, cocontraction steering; docs/data.md)")
     s.add_argument("--workers", type=int, help="processes (default: the cores, at most 4, "
                    "from 4 riders on; the output does not depend on it)")
     s.add_argument("--force", action="store_true", help="replace a dataset already in DIR")
@@ -76,6 +80,8 @@ def run_synth(args) -> int:
         changes["spread"] = args.spread
     if args.remnant is not None:
         changes["remnant_std"] = args.remnant
+    if args.model is not None:
+        changes["model"] = args.model
     if args.workers is not None and args.workers < 1:
         raise BikeoptInputError("--workers", args.workers, "an integer >= 1")
     settings = default_settings(args.kind, riders=args.riders, seed=args.seed, **changes)

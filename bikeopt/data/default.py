@@ -22,13 +22,12 @@ from bikeopt.data.format import Dataset
 from bikeopt.data.identity import dataset_digest
 from bikeopt.data.loader import load_dataset
 from bikeopt.data.manifest import read_manifest
-from bikeopt.data.synthetic import (
+from bikeopt.data.synthetic import default_workers, synthesize
+from bikeopt.data.synthsettings import (
     GENERATOR,
     GENERATOR_VERSION,
     SynthSettings,
     default_settings,
-    default_workers,
-    synthesize,
 )
 from bikeopt.data.writer import TRUTH_DIR, DatasetWriter
 from bikeopt.products import Product, obtain

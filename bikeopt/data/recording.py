@@ -26,6 +26,7 @@ from scipy import signal
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model import bicycle as bicycles
 from bikeopt.model import riders
+from bikeopt.model.delays import DelaySet
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.plant import continuous_plant, zoh
 
@@ -34,22 +35,91 @@ DT = 0.005
 
 
 def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
-    """The bicycle of a synthetic run: steer-by-wire with haptics on/off (lateral), or the
-    chapter-4 steering-perturbation variant (haptics on)."""
+    """The bicycle of a synthetic run.
+
+    Steer-by-wire with haptics on/off (lateral), or the chapter-4 steering-perturbation variant
+    (haptics on).
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+    condition : {"haptics-on", "haptics-off"}
+
+    Returns
+    -------
+    BicycleModel
+    """
     return bicycles.plant(condition if kind == "lateral" else "steering")
 
 
-def rider_model(kind: str) -> riders.RiderModel:
-    """VDROP with a haptics-on internal model (lateral; the rider does not re-learn the
-    haptics-off bicycle, thesis 3.3.3), or the cocontraction model (steering)."""
-    if kind == "lateral":
-        return riders.vdrop(internal_model=bicycles.learned("haptics-off"))
-    return riders.cocontraction()
+DEFAULT_MODELS = {"lateral": "vdrop", "steering": "cocontraction"}
+"""The rider model of each kind's default datasets (thesis 3.3.3 and 4.1.2)."""
+
+KIND_MODELS = {"lateral": ("zero-delay", "variable-delay", "vdrop", "dop"),
+               "steering": ("cocontraction",)}
+"""Rider models the generator can simulate for each kind of experiment."""
+
+
+def scaled_delays(delays: DelaySet, scale: float) -> DelaySet:
+    """Every channel's delay times ``scale``, rounded to the nearest whole 5 ms step.
+
+    Parameters
+    ----------
+    delays : DelaySet
+    scale : float
+        Factor (1: unchanged).
+
+    Returns
+    -------
+    DelaySet
+    """
+    if scale == 1.0:
+        return delays
+    # floor(x + 0.5), not round(): Python rounds halves to even (32.5 ms would become 30 ms)
+    steps = [math.floor(d * scale / DT + 0.5) for d in delays.seconds]
+    return DelaySet(delays.channels, tuple(n * DT for n in steps))
+
+
+def rider_model(kind: str, model: str | None = None, delay_scale: float = 1.0
+                ) -> riders.RiderModel:
+    """The generating riders' model: by default VDROP (lateral) or cocontraction (steering).
+
+    A predictor (VDROP, DOP) has a haptics-on internal model in both lateral conditions (the
+    rider does not re-learn the haptics-off bicycle, thesis 3.3.3).
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+    model : str, optional
+        One of :data:`KIND_MODELS` for the kind (default :data:`DEFAULT_MODELS`).
+    delay_scale : float
+        The riders' sensory delays relative to the model's (thesis) delays, each rounded to
+        the 5 ms grid (:func:`scaled_delays`).
+
+    Returns
+    -------
+    RiderModel
+    """
+    m = riders.model(model or DEFAULT_MODELS[kind])
+    if m.predictor:
+        m = m.with_internal_model(bicycles.learned("haptics-off"))
+    if delay_scale != 1.0:
+        m = m.with_delays(scaled_delays(m.delays, delay_scale))
+    return m
 
 
 @dataclass(frozen=True, eq=False)
 class Loop:
-    """One run's closed loop at its gains, with its spectral radius (< 1: stable)."""
+    """One run's closed loop at its gains, with its spectral radius (< 1: stable).
+
+    Attributes
+    ----------
+    closed_loop : ClosedLoop
+    gains : dict
+        Gain name -> value.
+    spectral_radius : float
+        Largest eigenvalue magnitude of the 5 ms loop.
+    """
 
     closed_loop: ClosedLoop
     gains: dict
@@ -57,10 +127,31 @@ class Loop:
 
 
 def make_loop(kind: str, condition: str, speed: float, gains: dict,
-              neuromuscular: NeuromuscularParameters | None = None) -> Loop:
-    """Build the closed loop of a run and measure its stability
-    (:meth:`ClosedLoop.spectral_radius`)."""
-    cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider_model(kind),
+              neuromuscular: NeuromuscularParameters | None = None,
+              rider: riders.RiderModel | None = None) -> Loop:
+    """Build the closed loop of a run and measure its stability.
+
+    The stability is :meth:`ClosedLoop.spectral_radius`.
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+    condition : str
+        ``haptics-on`` or ``haptics-off``.
+    speed : float
+        [m/s].
+    gains : dict
+        Gain name -> value.
+    neuromuscular : NeuromuscularParameters, optional
+        Default :func:`bikeopt.model.neuromuscular.schwab2013`.
+    rider : RiderModel, optional
+        Default :func:`rider_model` of the kind.
+
+    Returns
+    -------
+    Loop
+    """
+    cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider or rider_model(kind),
                     neuromuscular=neuromuscular, dt=DT)
     return Loop(closed_loop=cl, gains=dict(gains), spectral_radius=cl.spectral_radius(gains))
 
@@ -99,8 +190,25 @@ def run_loop(loop: Loop, w: np.ndarray, remnant: np.ndarray):
 
 def recording_plant(kind: str, condition: str, speed: float,
                     neuromuscular: NeuromuscularParameters | None = None):
-    """Continuous plant of the recording: ``(A, G, state_names)`` with ``G`` the input matrix
-    of ``u = [a, (T_int,) w]``; the steering plant gets the kinematic heading appended."""
+    """Continuous plant of the recording, the steering plant with the kinematic heading.
+
+    Parameters
+    ----------
+    kind : {"lateral", "steering"}
+    condition : {"haptics-on", "haptics-off"}
+    speed : float
+        [m/s].
+    neuromuscular : NeuromuscularParameters, optional
+        Default :func:`bikeopt.model.neuromuscular.schwab2013`.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    G : ndarray, shape (n, m)
+        Input matrix of ``u = [a, (T_int,) w]``.
+    state_names : tuple of str
+        ``psi`` appended for the steering plant.
+    """
     bike = plant_bicycle(kind, condition)
     A, B, H, states, _ = continuous_plant(bike, speed, neuromuscular or schwab2013())
     G = np.column_stack([B, H])
@@ -122,6 +230,21 @@ def heading_on_grid(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, 
 
     Heading has no dynamics of its own (its column of ``A`` is zero, so its ZOH diagonal is 1):
     ``psi_{k+1} = psi_k + Phi[-1, :-1] x_k + Gamma[-1] u_k``.
+
+    Parameters
+    ----------
+    A, G : ndarray
+        Continuous heading-augmented plant (:func:`recording_plant`).
+    x : ndarray, shape (N, n - 1)
+        States without heading at the steps.
+    u : ndarray, shape (N, m)
+        Inputs held over each step.
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    ndarray
     """
     Phi, Gam = zoh(A, G, dt)
     increments = x @ Phi[-1, :-1] + u @ Gam[-1]

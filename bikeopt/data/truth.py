@@ -3,8 +3,8 @@
 ``truth.json`` (parsed into ``Dataset.truth``) holds the generator settings, seed, noise levels,
 model description, riders and, per run, ``gains``, ``pulses`` and ``spectral_radius``;
 ``truth/<run_id>.npy`` holds the run's noise-free signals on the 5 ms simulation grid
-(``time, w, remnant, phidot, deltadot, phi, delta, psi, T_delta, a`` and, for steering,
-``T_ref, T_int``).
+(``time, w, remnant, phidot, deltadot, phi, delta, psi, T_delta, a``; for steering also
+``T_ref, T_int``; with an unmodelled upper body also ``phi_ub, phidot_ub``).
 """
 
 from __future__ import annotations
@@ -57,12 +57,15 @@ def truth_gains(dataset: Dataset, run_id: str) -> dict[str, float]:
 def truth_signals(dataset: Dataset, run_id: str) -> dict[str, np.ndarray]:
     """Noise-free signals of run ``run_id`` on the 5 ms simulation grid.
 
-    The file is checked against the SHA-256 that truth.json lists, if it lists one.
+    The file is checked against the SHA-256 that truth.json lists, if it lists one. A dataset
+    made in memory (:func:`bikeopt.data.synthetic.realize`) carries the signals in its truth's
+    ``signal_arrays`` instead.
 
     Parameters
     ----------
     dataset : Dataset
-        A dataset with ground truth, loaded from a folder (``dataset.path``).
+        A dataset with ground truth, loaded from a folder (``dataset.path``) or realized in
+        memory.
     run_id : str
         A run listed in the ground truth.
 
@@ -78,6 +81,8 @@ def truth_signals(dataset: Dataset, run_id: str) -> dict[str, np.ndarray]:
         differs.
     """
     info = _run_truth(dataset, run_id, "signals")
+    if dataset.path is None and run_id in dataset.truth.get("signal_arrays", {}):
+        return {k: np.array(v) for k, v in dataset.truth["signal_arrays"][run_id].items()}
     path = dataset.path / info["file"]
     if not path.is_file():
         raise BikeoptInputError("file", info["file"], f"an existing truth file ({path})",
