@@ -93,9 +93,9 @@ def steering_proposal(z: np.ndarray, spread: float, speeds) -> dict:
     z : ndarray, shape (7,)
         One standard normal per gain of :data:`STEERING_GAINS`.
     spread : float
-        Multiple of Table 4.1's standard deviations.
+        Multiple of Table 4.1's standard deviations [-].
     speeds : sequence of float
-        Speeds of Table 4.1 [m/s].
+        Speeds of thesis Table 4.1 [m/s].
 
     Returns
     -------

@@ -29,6 +29,7 @@ from bikeopt.model import riders
 from bikeopt.model.delays import DelaySet
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.plant import continuous_plant, zoh
+from bikeopt.model.ridermodel import RiderModel
 
 DT = 0.005
 """Simulation step [s] of the rider models."""
@@ -37,13 +38,16 @@ DT = 0.005
 def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
     """The bicycle of a synthetic run.
 
-    Steer-by-wire with haptics on/off (lateral), or the chapter-4 steering-perturbation variant
-    (haptics on).
+    Steer-by-wire with haptics on or off (lateral), or the chapter-4 steering-perturbation
+    variant (haptics on).
 
     Parameters
     ----------
     kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
     condition : {"haptics-on", "haptics-off"}
+        Bicycle condition of a lateral run (ignored for steering runs, always haptics on).
 
     Returns
     -------
@@ -66,6 +70,7 @@ def scaled_delays(delays: DelaySet, scale: float) -> DelaySet:
     Parameters
     ----------
     delays : DelaySet
+        The model's delays.
     scale : float
         Factor (1: unchanged).
 
@@ -80,9 +85,8 @@ def scaled_delays(delays: DelaySet, scale: float) -> DelaySet:
     return DelaySet(delays.channels, tuple(n * DT for n in steps))
 
 
-def rider_model(kind: str, model: str | None = None, delay_scale: float = 1.0
-                ) -> riders.RiderModel:
-    """The generating riders' model: by default VDROP (lateral) or cocontraction (steering).
+def rider_model(kind: str, model: str | None = None, delay_scale: float = 1.0) -> RiderModel:
+    """The rider model of a synthetic run: by default VDROP (lateral) or cocontraction.
 
     A predictor (VDROP, DOP) has a haptics-on internal model in both lateral conditions (the
     rider does not re-learn the haptics-off bicycle, thesis 3.3.3).
@@ -90,6 +94,8 @@ def rider_model(kind: str, model: str | None = None, delay_scale: float = 1.0
     Parameters
     ----------
     kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
     model : str, optional
         One of :data:`KIND_MODELS` for the kind (default :data:`DEFAULT_MODELS`).
     delay_scale : float
@@ -115,10 +121,11 @@ class Loop:
     Attributes
     ----------
     closed_loop : ClosedLoop
+        Plant and rider model at the run's speed, ``dt = 5`` ms.
     gains : dict
-        Gain name -> value.
+        Gain name -> value (units of :data:`bikeopt.model.ridermodel.GAIN_UNITS`).
     spectral_radius : float
-        Largest eigenvalue magnitude of the 5 ms loop.
+        Largest eigenvalue magnitude of the closed-loop map at ``gains`` [-].
     """
 
     closed_loop: ClosedLoop
@@ -128,28 +135,29 @@ class Loop:
 
 def make_loop(kind: str, condition: str, speed: float, gains: dict,
               neuromuscular: NeuromuscularParameters | None = None,
-              rider: riders.RiderModel | None = None) -> Loop:
+              rider: RiderModel | None = None) -> Loop:
     """Build the closed loop of a run and measure its stability.
-
-    The stability is :meth:`ClosedLoop.spectral_radius`.
 
     Parameters
     ----------
     kind : {"lateral", "steering"}
-    condition : str
-        ``haptics-on`` or ``haptics-off``.
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
+    condition : {"haptics-on", "haptics-off"}
+        Bicycle condition of a lateral run (ignored for steering runs, always haptics on).
     speed : float
-        [m/s].
+        Forward speed [m/s].
     gains : dict
-        Gain name -> value.
+        Gain name -> value of the run's rider; copied.
     neuromuscular : NeuromuscularParameters, optional
-        Default :func:`bikeopt.model.neuromuscular.schwab2013`.
+        The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
     rider : RiderModel, optional
-        Default :func:`rider_model` of the kind.
+        The rider (default :func:`rider_model` of the kind).
 
     Returns
     -------
     Loop
+        The loop with its :meth:`ClosedLoop.spectral_radius` at ``gains``.
     """
     cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider or rider_model(kind),
                     neuromuscular=neuromuscular, dt=DT)
@@ -162,6 +170,7 @@ def run_loop(loop: Loop, w: np.ndarray, remnant: np.ndarray):
     Parameters
     ----------
     loop : Loop
+        The run's closed loop and gains.
     w, remnant : ndarray, shape (N,)
         Disturbance [N or N m] and remnant on the neural command [N m], per step.
 
@@ -190,26 +199,51 @@ def run_loop(loop: Loop, w: np.ndarray, remnant: np.ndarray):
 
 def recording_plant(kind: str, condition: str, speed: float,
                     neuromuscular: NeuromuscularParameters | None = None):
-    """Continuous plant of the recording, the steering plant with the kinematic heading.
+    """Continuous plant of the recording, ``x' = A x + G u`` with ``u = [a, (T_int,) w]``.
+
+    The steering plant gets the kinematic heading (eq. 3.3) appended as a last state.
 
     Parameters
     ----------
     kind : {"lateral", "steering"}
+        The experiment: lateral force perturbation (chapter 3) or steering perturbation
+        (chapter 4).
     condition : {"haptics-on", "haptics-off"}
+        Bicycle condition of a lateral run (ignored for steering runs, always haptics on).
     speed : float
-        [m/s].
+        Forward speed [m/s].
     neuromuscular : NeuromuscularParameters, optional
-        Default :func:`bikeopt.model.neuromuscular.schwab2013`.
+        The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
 
     Returns
     -------
     A : ndarray, shape (n, n)
     G : ndarray, shape (n, m)
-        Input matrix of ``u = [a, (T_int,) w]``.
     state_names : tuple of str
-        ``psi`` appended for the steering plant.
     """
-    bike = plant_bicycle(kind, condition)
+    return record_plant(plant_bicycle(kind, condition), speed, neuromuscular)
+
+
+def record_plant(bike: bicycles.BicycleModel, speed: float,
+                 neuromuscular: NeuromuscularParameters | None = None):
+    """Continuous plant of a bicycle's recording (see :func:`recording_plant`).
+
+    Parameters
+    ----------
+    bike : BicycleModel
+    speed : float
+        [m/s].
+    neuromuscular : NeuromuscularParameters, optional
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        State matrix (n = 7 for both kinds: the steering plant's 6 states and heading).
+    G : ndarray, shape (n, m)
+        Input matrix of ``u = [a, (T_int,) w]`` (m = 2 lateral, 3 steering).
+    state_names : tuple of str
+        The n state names.
+    """
     A, B, H, states, _ = continuous_plant(bike, speed, neuromuscular or schwab2013())
     G = np.column_stack([B, H])
     if bike.has_heading:
@@ -233,10 +267,10 @@ def heading_on_grid(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, 
 
     Parameters
     ----------
-    A, G : ndarray
-        Continuous heading-augmented plant (:func:`recording_plant`).
-    x : ndarray, shape (N, n - 1)
-        States without heading at the steps.
+    A, G : ndarray, shapes (n + 1, n + 1) and (n + 1, m)
+        Continuous plant with heading last (:func:`recording_plant`, steering).
+    x : ndarray, shape (N, n)
+        Plant states without heading at the steps.
     u : ndarray, shape (N, m)
         Inputs held over each step.
     dt : float
@@ -244,7 +278,8 @@ def heading_on_grid(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, 
 
     Returns
     -------
-    ndarray
+    ndarray, shape (N,)
+        Heading ``psi`` at the steps [rad], 0 at step 0.
     """
     Phi, Gam = zoh(A, G, dt)
     increments = x @ Phi[-1, :-1] + u @ Gam[-1]
@@ -257,13 +292,14 @@ def fine_states(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, dt: 
 
     Parameters
     ----------
-    A, G : ndarray
+    A, G : ndarray, shapes (n, n) and (n, m)
         Continuous plant ``x' = A x + G u``.
     x : ndarray, shape (N, n)
         States at the steps ``t_k = k dt``.
     u : ndarray, shape (N, m)
         Inputs held over each step.
     dt : float
+        Step [s].
     up : int
         Fine samples per step.
 
@@ -279,3 +315,37 @@ def fine_states(A: np.ndarray, G: np.ndarray, x: np.ndarray, u: np.ndarray, dt: 
         Phi, Gam = zoh(A, G, j * dt / up)
         out[:, j] = x @ Phi.T + u @ Gam.T
     return out.reshape(n_steps * up, n)
+
+
+def record(closed_loop: ClosedLoop, gains, w: np.ndarray, remnant: np.ndarray, up: int) -> dict:
+    """The noise-free record of a run at ``up`` samples per 5 ms step (steps 2-3 above).
+
+    Parameters
+    ----------
+    closed_loop : ClosedLoop
+        At ``dt = 5`` ms.
+    gains : dict or sequence
+    w, remnant : ndarray, shape (N,)
+        Disturbance and remnant per step (held).
+    up : int
+        Record samples per step (5 for 1 kHz).
+
+    Returns
+    -------
+    dict of str -> ndarray, shape (N * up,)
+        ``w`` and the six lateral channels (heading kinematic for the steering plant).
+    """
+    loop = Loop(closed_loop=closed_loop, gains=closed_loop.rider.gain_dict(
+        closed_loop.rider.gain_vector(gains)), spectral_radius=float("nan"))
+    x, out = run_loop(loop, np.asarray(w, dtype=float), np.asarray(remnant, dtype=float))
+    bike = closed_loop.bicycle
+    A, G, _ = record_plant(bike, closed_loop.speed, closed_loop.neuromuscular)
+    steering = not bike.has_heading
+    u = np.column_stack([out["a"], out["T_int"], w] if steering else [out["a"], w])
+    if steering:
+        x = np.column_stack([x, heading_on_grid(A, G, x, u, DT)])
+    fine = fine_states(A, G, x, u, DT, up)
+    torque = fine[:, 4] + np.repeat(out["T_int"], up) if steering else fine[:, 5]
+    return {"w": np.repeat(w, up), "phidot": fine[:, 0], "deltadot": fine[:, 1],
+            "phi": fine[:, 2], "delta": fine[:, 3], "psi": fine[:, -1 if steering else 4],
+            "T_delta": torque}

@@ -1,41 +1,37 @@
 """The data of a gray-box fit, as objects: which runs, which signals, prepared once.
 
-An *experiment* says what a problem is fitted to (pyomo parmest's ``Experiment``, kept apart
-from the estimator):
+An *experiment* is what a problem is fitted to, apart from the estimator (parmest's ``Experiment``):
 
-- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run is turned into FIRs, the IRFs
-  are filtered at 10 Hz, the median rider of a subset is found, and its IRFs are convolved with
-  each of its runs' measured disturbance (``rider="median"``); or a named rider's own IRFs are
-  convolved with its runs' disturbance (chapter 4's individual fits).
+- :class:`NonparametricOutputs`: thesis 3.2 steps 1-4. Every run's FIRs, filtered at 10 Hz;
+  the IRFs of a subset's median rider (``rider="median"``) or of a named rider (chapter 4's
+  individual fits), convolved with each of that rider's runs' measured disturbance.
 - :class:`MeasuredSignals`: the measured signals of the same runs, resampled to the fit's rate.
 - :class:`GivenRuns`: runs already in memory (simulations, tests, bootstrap replicates).
 
-Preparing an experiment (:meth:`Experiment.prepare`) locates the dataset, computes its content
-digest and obtains its FIR results from the cache (:func:`bikeopt.nonparametric.fir_results`)
-or from a ``bikeopt fir`` folder; the resulting :class:`DataProducts` travel with a batch's
-tasks, so a worker reads only the small files it needs.
+Preparing (:meth:`Experiment.prepare`) locates the dataset, digests its content and obtains its
+FIR results (from the cache, :func:`bikeopt.nonparametric.fir_results`, or a ``bikeopt fir``
+folder); the :class:`DataProducts` travel with a batch's tasks: a worker reads only what it needs.
 """
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
 from bikeopt.data.default import default_dataset_path
+from bikeopt.data.format import CONDITIONS, SUBSETS
 from bikeopt.data.identity import dataset_digest
 from bikeopt.data.loader import load_run
 from bikeopt.data.manifest import read_manifest
 from bikeopt.data.resample import resample_columns, resample_run
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.cost import FitRun
+from bikeopt.estimation.given import GivenRuns
 from bikeopt.nonparametric import FirResults, fir_results, nonparametric_output
 
-SUBSETS = ("train", "validation")
-DATA_CONDITIONS = ("haptics-on", "haptics-off")
 SPEED_MATCH = 0.05
 """Largest difference [m/s] between a run's nominal speed and the problem's speed."""
 
@@ -93,11 +89,9 @@ class Experiment:
         ``default:lateral``, ``default:steering`` or a dataset folder.
     subset : {"train", "validation"}
     condition : {"haptics-on", "haptics-off"}
-        Condition of the *data* (the thesis fits all three model conditions to haptics-on
-        data).
+        Condition of the *data* (the thesis fits all three model conditions to haptics-on data).
     rider : str
-        ``median``: the subset's median rider (thesis 3.2 step 3); or a rider name (that
-        rider's runs, whatever its subset).
+        ``median`` (the subset's median rider, thesis 3.2 step 3) or a rider name (in any subset).
     fir : str or None
         Folder written by ``bikeopt fir`` to use; default: computed once into the cache.
     """
@@ -114,8 +108,8 @@ class Experiment:
         where = f"{type(self).__name__}"
         if self.subset not in SUBSETS:
             raise BikeoptInputError("subset", self.subset, f"one of {SUBSETS}", where)
-        if self.condition not in DATA_CONDITIONS:
-            raise BikeoptInputError("condition", self.condition, f"one of {DATA_CONDITIONS} "
+        if self.condition not in CONDITIONS:
+            raise BikeoptInputError("condition", self.condition, f"one of {CONDITIONS} "
                                     "(the condition of the recorded data)", where)
         if not isinstance(self.rider, str) or not self.rider:
             raise BikeoptInputError("rider", self.rider, "'median' or a rider name", where)
@@ -197,7 +191,7 @@ class Experiment:
         -------
         dict of str -> ndarray, shape (N,)
         """
-        run = _load(products, run_id)
+        run = recorded_run(products, run_id)
         if run.sample_rate != rate:
             run = resample_run(run, rate)
         return {c: np.asarray(run[c]) for c in ("w", *channels) if c in run.signals}
@@ -234,8 +228,10 @@ class Experiment:
                              and r["condition"] == self.condition})
             raise BikeoptInputError("speed", speed, f"a speed of rider {rider} in the "
                                     f"{self.condition} data: {speeds}")
-        usable = [r for r in chosen if not r["excluded"]] if self.source == "nonparametric" \
-            else chosen
+        # The FIR exclusion rule (2.3.5) keeps poorly fitted runs out of the mean and median
+        # rider; a rider fitted to its own IRFs (chapter 4) keeps its runs.
+        usable = ([r for r in chosen if not r["excluded"]]
+                  if self.source == "nonparametric" and self.rider == "median" else chosen)
         if not usable:
             raise BikeoptInputError("runs", [r["run_id"] for r in chosen], "at least one run "
                                     "that passed the FIR VAF threshold: "
@@ -251,8 +247,19 @@ def _vafs(run: dict) -> str:
                      if v is not None)
 
 
-def _load(products: DataProducts, run_id: str):
-    """One run of the prepared dataset, read and validated on its own."""
+def recorded_run(products: DataProducts, run_id: str):
+    """One run of the prepared dataset, read and validated on its own.
+
+    Parameters
+    ----------
+    products : DataProducts
+    run_id : str
+
+    Returns
+    -------
+    Run
+        At the recording rate.
+    """
     folder = Path(products.path)
     manifest = read_manifest(folder)
     entry = next((e for e in manifest.runs if e.run_id == run_id), None)
@@ -263,7 +270,13 @@ def _load(products: DataProducts, run_id: str):
 
 @dataclass(frozen=True)
 class NonparametricOutputs(Experiment):
-    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate."""
+    """The thesis's targets: IRF outputs (median rider's, or a rider's own) at the fit rate.
+
+    Attributes
+    ----------
+    dataset, subset, condition, rider, fir
+        As for :class:`Experiment`.
+    """
 
     SOURCE: ClassVar[str] = "nonparametric"
 
@@ -279,7 +292,7 @@ class NonparametricOutputs(Experiment):
                                         "fit's rate)", str(fir.folder))
             data = outputs[run_id]
         else:
-            run = _load(products, run_id)
+            run = recorded_run(products, run_id)
             outs = nonparametric_output(fir.filtered_irfs(run_id), run["w"], run.sample_rate)
             data = resample_columns({"w": run["w"], **outs}, run.sample_rate, rate)
         return FitRun(run_id, np.asarray(data["w"]),
@@ -288,84 +301,19 @@ class NonparametricOutputs(Experiment):
 
 @dataclass(frozen=True)
 class MeasuredSignals(Experiment):
-    """The measured signals of the same runs, resampled to the fit's rate."""
+    """The measured signals of the same runs, resampled to the fit's rate.
+
+    Attributes
+    ----------
+    dataset, subset, condition, rider, fir
+        As for :class:`Experiment`.
+    """
 
     SOURCE: ClassVar[str] = "measured"
 
     def _fit_run(self, fir, products, entry, channels, rate) -> FitRun:
         data = self.measured(entry["run_id"], channels, products, rate)
         return FitRun(entry["run_id"], data["w"], {c: data[c] for c in channels if c in data})
-
-
-@dataclass(frozen=True, eq=False)
-class GivenRuns:
-    """Runs already in memory (simulations, tests, bootstrap replicates).
-
-    Attributes
-    ----------
-    runs : tuple of FitRun
-        On the fit's time grid.
-    label : str
-        What they are, for results.
-    source : str
-        ``measured``, ``nonparametric`` or ``simulated``: what the targets are.
-    recorded : str
-        The digest of runs no longer in memory (a problem read back from a result).
-    """
-
-    runs: tuple = field(default=())
-    label: str = "given runs"
-    source: str = "simulated"
-    recorded: str = ""
-
-    def describe(self) -> str:
-        """One line for tables and reports."""
-        return f"{self.label} ({len(self.runs)} runs, {self.source} targets)"
-
-    @property
-    def digest(self) -> str:
-        """SHA-256 of every run's disturbance and targets."""
-        if not self.runs and self.recorded:
-            return self.recorded
-        h = hashlib.sha256()
-        for r in self.runs:
-            h.update(r.run_id.encode())
-            for name in ("w", *sorted(r.targets)):
-                h.update(name.encode())
-                h.update(np.ascontiguousarray(r.w if name == "w" else r.targets[name],
-                                              dtype=float).tobytes())
-        return h.hexdigest()
-
-    def to_dict(self) -> dict:
-        """Label, source, run ids and digest (the arrays themselves are not stored)."""
-        return {"source": "given", "label": self.label, "targets": self.source,
-                "runs": [r.run_id for r in self.runs], "digest": self.digest}
-
-    def prepare(self) -> None:
-        """Nothing to prepare."""
-        return None
-
-    def load(self, speed: float, channels, products=None, rate: float = 200.0):
-        """The runs as given, with the provenance of :meth:`Experiment.load`.
-
-        Parameters
-        ----------
-        speed : float
-            Unused (the runs are the problem's).
-        channels : sequence of str
-            Unused.
-        products : None
-        rate : float
-            [Hz].
-
-        Returns
-        -------
-        runs : list of FitRun
-        info : dict
-        """
-        return list(self.runs), {"source": self.source, "label": self.label,
-                                 "runs": [r.run_id for r in self.runs],
-                                 "sample_rate": float(rate), "digest": self.digest}
 
 
 EXPERIMENTS = {"nonparametric": NonparametricOutputs, "measured": MeasuredSignals}

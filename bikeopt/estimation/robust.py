@@ -31,10 +31,12 @@ A parameter at a bound is left out (its score need not vanish), as in
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+from scipy.signal import fftconvolve
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.longrun import (
@@ -98,22 +100,61 @@ class HACCovariance:
 
         The normal ``z``, or with ``fixed_b`` the fixed-b value of :func:`fixed_b_critical_value`
         for this kernel, bandwidth and these run lengths.
+
+        Parameters
+        ----------
+        level : float
+            Two-sided coverage in (0, 1), e.g. 0.95.
+        fixed_b : bool
+            Use the fixed-b critical value (slower: simulated, about 10000 draws) instead
+            of the normal one.
+
+        Returns
+        -------
+        float
         """
         if fixed_b:
-            return fixed_b_critical_value(self.run_lengths, self.kernel, self.bandwidth, level)
+            # Seeded and smooth in the bandwidth: a whole number of samples is close enough,
+            # and the simulation (about 0.5 s) is then done once per run layout.
+            return _fixed_b(self.run_lengths, self.kernel, float(round(self.bandwidth)), level)
         return normal_critical_value(level)
 
     def interval(self, theta, level: float = 0.95, fixed_b: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """Wald interval ``theta +- c std`` (arrays of shape (p,)), ``c`` as
-        :meth:`critical_value`."""
+        """Wald interval ``theta +- c std``, ``c`` from :meth:`critical_value`.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            The estimates [parameter units].
+        level : float
+            Two-sided coverage in (0, 1), e.g. 0.95.
+        fixed_b : bool
+            Use the fixed-b critical value (slower: simulated, about 10000 draws) instead
+            of the normal one.
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (p,)
+            NaN for parameters at a bound.
+        """
         theta = np.asarray(theta, dtype=float)
         half = self.critical_value(level, fixed_b) * self.std
         return theta - half, theta + half
 
 
 def normal_critical_value(level: float) -> float:
-    """``z`` with ``P(|Z| <= z) = level``."""
+    """``z`` with ``P(|Z| <= z) = level`` for a standard normal ``Z``.
+
+    Parameters
+    ----------
+    level : float
+        Two-sided coverage in (0, 1), e.g. 0.95 (``z = 1.96``).
+
+    Returns
+    -------
+    float
+    """
     if not 0.0 < level < 1.0:
         raise BikeoptInputError("level", level, "a coverage in (0, 1)")
     return float(stats.norm.ppf(0.5 + 0.5 * level))
@@ -121,6 +162,11 @@ def normal_critical_value(level: float) -> float:
 
 FIXED_B_GRID = 1000
 """Samples of the simulated series in :func:`fixed_b_critical_value` (runs scaled to it)."""
+
+
+@functools.lru_cache(maxsize=256)
+def _fixed_b(run_lengths: tuple, kernel: str, bandwidth: float, level: float) -> float:
+    return fixed_b_critical_value(run_lengths, kernel, bandwidth, level)
 
 
 def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: float = 0.95,
@@ -157,8 +203,6 @@ def fixed_b_critical_value(run_lengths, kernel: str, bandwidth: float, level: fl
     -------
     float
     """
-    from scipy.signal import fftconvolve
-
     check_kernel(kernel)
     normal_critical_value(level)
     lengths = np.asarray([int(k) for k in run_lengths])
