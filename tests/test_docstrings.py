@@ -47,7 +47,6 @@ import bikeopt
 # fnmatch (``*`` also crosses ``/``); test_exclusions_name_existing_modules fails on a stale
 # entry.
 EXCLUDED = [
-    "bikeopt/cli/fir.py",  # being edited by a helper
 ]
 
 REQUIRED = ("GL08", "SS01", "SS06", "PR01", "PR02", "PR10")
