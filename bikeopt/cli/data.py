@@ -40,6 +40,10 @@ def register(sub) -> None:
     s.add_argument("--remnant", type=float, metavar="STD", help="remnant standard deviation "
                    "on the neural command [N m] (default {remnant_lateral:g} lateral, "
                    "{remnant_steering:g} steering)")
+    s.add_argument("--model", choices=["zero-delay", "variable-delay", "vdrop", "dop",
+                                       "cocontraction"],
+                   help="rider model of the generated riders, with its thesis table's gains "
+                   "(default vdrop lateral, cocontraction steering; docs/data.md)")
     s.add_argument("--workers", type=int, help="processes (default: the cores, at most 4, "
                    "from 4 riders on; the output does not depend on it)")
     s.add_argument("--force", action="store_true", help="replace a dataset already in DIR "
@@ -104,6 +108,8 @@ def run_synth(args) -> int:
         value = getattr(args, option)
         if value is not None:
             changes[name] = require_finite(f"--{option}", value)
+    if args.model is not None:
+        changes["model"] = args.model
     if args.workers is not None and args.workers < 1:
         raise BikeoptInputError("--workers", args.workers, "an integer >= 1")
     if args.riders is not None and args.riders < 1:

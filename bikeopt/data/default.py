@@ -23,13 +23,12 @@ from bikeopt.data.loader import load_dataset
 from bikeopt.data.manifest import read_manifest
 from bikeopt.data.resample import rational_ratio, resample_run
 from bikeopt.data.resample import settings as resampler_settings
-from bikeopt.data.synthetic import (
+from bikeopt.data.synthetic import default_workers, synthesize
+from bikeopt.data.synthsettings import (
     GENERATOR,
     GENERATOR_VERSION,
     SynthSettings,
     default_settings,
-    default_workers,
-    synthesize,
 )
 from bikeopt.data.writer import TRUTH_DIR, DatasetWriter
 from bikeopt.products import Product, obtain

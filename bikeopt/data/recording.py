@@ -26,6 +26,7 @@ from scipy import signal
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model import bicycle as bicycles
 from bikeopt.model import riders
+from bikeopt.model.delays import DelaySet
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
 from bikeopt.model.plant import continuous_plant, zoh
 from bikeopt.model.ridermodel import RiderModel
@@ -55,25 +56,62 @@ def plant_bicycle(kind: str, condition: str) -> bicycles.BicycleModel:
     return bicycles.plant(condition if kind == "lateral" else "steering")
 
 
-def rider_model(kind: str) -> RiderModel:
-    """The rider model of a synthetic run.
+DEFAULT_MODELS = {"lateral": "vdrop", "steering": "cocontraction"}
+"""The rider model of each kind's default datasets (thesis 3.3.3 and 4.1.2)."""
 
-    VDROP with a haptics-on internal model in both lateral conditions (the rider does not
-    re-learn the haptics-off bicycle, thesis 3.3.3), or the cocontraction model (steering).
+KIND_MODELS = {"lateral": ("zero-delay", "variable-delay", "vdrop", "dop"),
+               "steering": ("cocontraction",)}
+"""Rider models the generator can simulate for each kind of experiment."""
+
+
+def scaled_delays(delays: DelaySet, scale: float) -> DelaySet:
+    """Every channel's delay times ``scale``, rounded to the nearest whole 5 ms step.
+
+    Parameters
+    ----------
+    delays : DelaySet
+        The model's delays.
+    scale : float
+        Factor (1: unchanged).
+
+    Returns
+    -------
+    DelaySet
+    """
+    if scale == 1.0:
+        return delays
+    # floor(x + 0.5), not round(): Python rounds halves to even (32.5 ms would become 30 ms)
+    steps = [math.floor(d * scale / DT + 0.5) for d in delays.seconds]
+    return DelaySet(delays.channels, tuple(n * DT for n in steps))
+
+
+def rider_model(kind: str, model: str | None = None, delay_scale: float = 1.0) -> RiderModel:
+    """The rider model of a synthetic run: by default VDROP (lateral) or cocontraction.
+
+    A predictor (VDROP, DOP) has a haptics-on internal model in both lateral conditions (the
+    rider does not re-learn the haptics-off bicycle, thesis 3.3.3).
 
     Parameters
     ----------
     kind : {"lateral", "steering"}
         The experiment: lateral force perturbation (chapter 3) or steering perturbation
         (chapter 4).
+    model : str, optional
+        One of :data:`KIND_MODELS` for the kind (default :data:`DEFAULT_MODELS`).
+    delay_scale : float
+        The riders' sensory delays relative to the model's (thesis) delays, each rounded to
+        the 5 ms grid (:func:`scaled_delays`).
 
     Returns
     -------
     RiderModel
     """
-    if kind == "lateral":
-        return riders.vdrop(internal_model=bicycles.learned("haptics-off"))
-    return riders.cocontraction()
+    m = riders.model(model or DEFAULT_MODELS[kind])
+    if m.predictor:
+        m = m.with_internal_model(bicycles.learned("haptics-off"))
+    if delay_scale != 1.0:
+        m = m.with_delays(scaled_delays(m.delays, delay_scale))
+    return m
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,7 +134,8 @@ class Loop:
 
 
 def make_loop(kind: str, condition: str, speed: float, gains: dict,
-              neuromuscular: NeuromuscularParameters | None = None) -> Loop:
+              neuromuscular: NeuromuscularParameters | None = None,
+              rider: RiderModel | None = None) -> Loop:
     """Build the closed loop of a run and measure its stability.
 
     Parameters
@@ -112,13 +151,15 @@ def make_loop(kind: str, condition: str, speed: float, gains: dict,
         Gain name -> value of the run's rider; copied.
     neuromuscular : NeuromuscularParameters, optional
         The neuromuscular filter (default :func:`~bikeopt.model.neuromuscular.schwab2013`).
+    rider : RiderModel, optional
+        The rider (default :func:`rider_model` of the kind).
 
     Returns
     -------
     Loop
         The loop with its :meth:`ClosedLoop.spectral_radius` at ``gains``.
     """
-    cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider_model(kind),
+    cl = ClosedLoop(plant_bicycle(kind, condition), speed, rider or rider_model(kind),
                     neuromuscular=neuromuscular, dt=DT)
     return Loop(closed_loop=cl, gains=dict(gains), spectral_radius=cl.spectral_radius(gains))
 
