@@ -24,8 +24,10 @@ Run: python benchmarks/bench_coverage.py [--realizations 50] [--difficulty defau
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -91,6 +93,9 @@ def realization(case: str, seed: int, difficulty: str, bounds: str, starts: int)
                          "interval_seconds": r.diagnostics["interval_seconds"],
                          "multistart_seconds": r.diagnostics["multistart_seconds"],
                          "converged": r.n_converged})
+        # The realization's FIR results are a cache product of a dataset that dies with this
+        # folder; drop them so the cache does not grow by one product per realization.
+        shutil.rmtree(base.data.prepare().fir, ignore_errors=True)
     return rows
 
 
@@ -154,12 +159,14 @@ def main() -> int:
     print(f"{len(done)} realizations stored, {len(todo)} to do on {args.workers} workers; "
           f"load average {os.getloadavg()[0]:.2f}", flush=True)
     t0 = time.perf_counter()
+    # The pool hides the parent's __main__ from its workers: they import this file by name.
+    work = importlib.import_module(Path(__file__).stem).realization
     with ProcessPool(args.workers) as pool, open(path, "a") as fh:
         inflight = {}
         while todo or inflight:
             while todo and len(inflight) < args.workers:
                 c, s = todo.pop(0)
-                inflight[pool.submit(realization, c, s, args.difficulty, args.bounds,
+                inflight[pool.submit(work, c, s, args.difficulty, args.bounds,
                                      args.starts)] = (c, s)
             finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
             for future in finished:

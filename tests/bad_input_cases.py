@@ -139,6 +139,47 @@ def runs_folder_outside(work):
     os.symlink(work / "outside", work / "data" / "runs")
 
 
+# --- problem files ------------------------------------------------------------------------------
+
+HEAD = """from bikeopt.estimation import FitSettings, NonparametricOutputs
+from bikeopt.model.riders import zero_delay
+from bikeopt.thesis.conditions import lateral_problem
+
+SETTINGS = FitSettings(starts=1, seed=0)
+"""
+
+
+def problem_file(name, grid='{"speed": [2.8]}', body="", rider="zero_delay()", data="",
+                 signature="speed=2.8", settings=""):
+    """A problem file in the work folder: HEAD, ``settings``, ``GRID = grid``, ``body``, and a
+    ``problem()`` on ``rider``; ``data`` is the NonparametricOutputs keywords (default data)."""
+    data_arg = f", data=NonparametricOutputs({data})" if data else ""
+    text = (HEAD + settings + (f"GRID = {grid}\n" if grid else "") + body
+            + f"\n\ndef problem({signature}):\n"
+            + f"    return lateral_problem({rider}, 'haptics-on', speed{data_arg})\n")
+    return file(name, text)
+
+
+def fir_folder(damage):
+    """``bikeopt fir data --out fo`` in the work folder, then ``damage(folder)``."""
+    def make(work):
+        import subprocess
+        import sys
+        subprocess.run([sys.executable, "-m", "bikeopt.cli.main", "fir", str(work / "data"),
+                        "--out", str(work / "fo"), "--no-progress", "--no-figures"], check=True,
+                       capture_output=True, env=dict(os.environ,
+                                                     BIKEOPT_CACHE=str(work.parent / "cache")))
+        damage(work / "fo")
+    return make
+
+
+def truncate(name, size):
+    def cut(folder):
+        data = (folder / name).read_bytes()
+        (folder / name).write_bytes(data[:size])
+    return cut
+
+
 # --- checks of things outside the work folder -------------------------------------------------
 
 def still_char_device(path):
@@ -292,4 +333,57 @@ CASES = [
     Case("fir-progress-then-error", ("fir", "{data}", "--out", "fo"),
          ("w", "'all zeros'", "not identically zero"), run_value("w", "0"), data=True,
          style="progress"),
+    # Problem files: which file and line, exit 2, nothing fitted, nothing written.
+    Case("run-problem-syntax-error", ("run", "p.py"), ("PROBLEM", "'p.py'", "line 6"),
+         file("p.py", HEAD + 'GRID = {"speed": [2.8]\n')),
+    Case("run-problem-raises", ("run", "p.py"), ("PROBLEM", "'p.py'", "line 6: RuntimeError"),
+         file("p.py", HEAD + 'raise RuntimeError("boom")\n')),
+    Case("run-problem-import-error", ("run", "p.py"), ("PROBLEM", "'p.py'", "line 1: "
+         "ModuleNotFoundError"), file("p.py", "import bikeopt_nonexistent_module\n")),
+    Case("run-problem-txt", ("run", "p.txt"), ("PROBLEM", "'p.txt'", "(*.py)"),
+         problem_file("p.txt")),
+    Case("run-grid-list", ("run", "p.py"), ("GRID", "[2.8, 3.6]", "a dict of keyword"),
+         problem_file("p.py", grid="[2.8, 3.6]")),
+    Case("run-grid-scalar", ("run", "p.py"), ("GRID['speed']", "2.8", "a list of values"),
+         problem_file("p.py", grid='{"speed": 2.8}')),
+    Case("run-grid-empty", ("run", "p.py"), ("GRID['speed']", "[]", "at least one value"),
+         problem_file("p.py", grid='{"speed": []}')),
+    Case("run-grid-swallowed-by-kwargs", ("run", "p.py"), ("GRID['rider']", "['a', 'b']",
+         "not one taken by **kwargs"), problem_file("p.py", grid='{"speed": [2.8], "rider": '
+                                                     '["a", "b"]}', signature="speed=2.8, **kw")),
+    Case("run-name-too-long", ("run", "p.py"), ("problem name", "xxx", "at most 150 characters"),
+         file("p.py", HEAD + 'import dataclasses\n\nGRID = {"speed": [2.8]}\n\n\n'
+              'def problem(speed=2.8):\n    p = lateral_problem(zero_delay(), "haptics-on", '
+              'speed)\n    return dataclasses.replace(p, name="x" * 300)\n')),
+    Case("run-start-box-inverted", ("run", "p.py"), ("start box of K_phi", "(10.0, -10.0)",
+         "low < high"), problem_file("p.py", rider="zero_delay().with_start_box(K_phi=(10, "
+                                     "-10))")),
+    Case("run-start-box-unknown-gain", ("run", "p.py"), ("gain", "'K_nope'", "one of"),
+         problem_file("p.py", rider="zero_delay().with_start_box(K_nope=(-1, 1))")),
+    Case("run-every-gain-fixed", ("run", "p.py"), ("rider", "every gain fixed",
+         "at least one free gain"), problem_file("p.py", rider="zero_delay().fix(**dict.fromkeys"
+                                                 "(zero_delay().gain_names, 0.0))")),
+    Case("run-starts-not-whole", ("run", "p.py"), ("starts", "2.5", "a whole number >= 1"),
+         problem_file("p.py", settings="SETTINGS = FitSettings(starts=2.5)\n")),
+    Case("run-out-existing-file", ("run", "p.py", "--out", "f.txt"), ("--out", "'f.txt'",
+         "a folder"), steps(problem_file("p.py"), file("f.txt"))),
+    Case("run-seed-negative", ("run", "p.py", "--seed", "-5"), ("--seed", "'-5'",
+         "a whole number >= 0"), problem_file("p.py")),
+    Case("compare-seed-negative", ("compare", "p.py", "--seed", "-5"), ("--seed", "'-5'",
+         "a whole number >= 0"), problem_file("p.py")),
+    # Data of a problem: the rider that is not there, the runs that are all excluded.
+    Case("compare-unknown-rider", ("compare", "p.py"), ("rider", "'rider99'", "['rider01']"),
+         problem_file("p.py", data="'data', rider='rider99'"), data=True, style="progress"),
+    Case("compare-every-run-excluded", ("compare", "p.py"), ("data", "'train/haptics-on'",
+         "every one of its 1 runs was excluded: rider01_v2.8_haptics-on (VAF_delta undefined"),
+         steps(*(run_value(c, "0") for c in ("phidot", "deltadot", "phi", "delta", "psi",
+                                              "T_delta")), problem_file("p.py", data="'data'")),
+         data=True, style="progress"),
+    Case("run-fir-unreadable-json", ("run", "p.py", "--fir", "fo", "--out", "o"),
+         ("file", "fir.json", "the readable fir.json"), steps(problem_file("p.py", data="'data'"),
+         fir_folder(lambda fo: (fo / "fir.json").write_text('{"x": '))), data=True),
+    Case("run-fir-truncated-npz", ("run", "p.py", "--fir", "fo", "--out", "o"),
+         ("file", "nonparametric.npz", "whose SHA-256 fir.json records"),
+         steps(problem_file("p.py", data="'data'"), fir_folder(truncate("nonparametric.npz",
+                                                                         1000))), data=True),
 ]

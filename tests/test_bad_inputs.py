@@ -170,3 +170,22 @@ def test_synth_help_gives_the_defaults_of_the_code(tmp_path):
     assert f"default {default_settings('lateral').riders} lateral" in text
     assert f"default {SPREAD['lateral']:g} relative" in text
     assert f"seconds per run (default {SynthSettings.duration:g})" in text
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty"])
+def test_a_damaged_compiled_map_is_rebuilt_not_loaded(tmp_path, damage):
+    """Issue 14: a truncated ``.so`` killed ``simulate`` with SIGBUS and an empty one raised
+    "file too short". Each library is verified against its recorded SHA-256 before loading, and
+    one that does not verify is rebuilt (said on stderr), giving the same rows."""
+    cache = tmp_path / "cache"
+    first = bikeopt([*SIM, "--out", "a.csv"], tmp_path, cache)
+    assert first.returncode == 0, first.stderr
+    libraries = list(cache.rglob("*.so"))
+    assert libraries
+    for lib in libraries:
+        lib.write_bytes(lib.read_bytes()[:5000] if damage == "truncated" else b"")
+    again = bikeopt([*SIM, "--out", "b.csv"], tmp_path, cache)
+    assert again.returncode == 0, again.stderr
+    assert "does not verify" in again.stderr and "rebuilding it" in again.stderr
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    assert all(lib.stat().st_size > 5000 for lib in cache.rglob("*.so"))

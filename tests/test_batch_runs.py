@@ -111,6 +111,51 @@ def test_killed_batch_resumes_to_identical_results(data, reference, tmp_path):
     assert not list((out / "fits").glob(".*tmp*"))
 
 
+def processes_of_group(pgid: int) -> list[int]:
+    """Live (not zombie) processes of process group ``pgid``, from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_workers_exit_when_the_parent_is_killed_and_resume_completes(data, reference, tmp_path):
+    """Issue 14: SIGKILL of the parent of a two-worker batch leaves no worker behind after
+    10 s, and ``--resume`` then completes the batch with results identical to an uninterrupted
+    run."""
+    problem = write_problem(tmp_path / "tiny.py", data)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "bikeopt.cli.main", "run", str(problem), "--out", str(out),
+           "--workers", "2", "--no-figures", "--no-progress"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        while proc.poll() is None and not list((out / "fits").glob("*.json")):
+            time.sleep(0.02)
+        assert len(processes_of_group(proc.pid)) >= 3, "the parent and both workers run"
+        os.kill(proc.pid, signal.SIGKILL)  # the parent only
+        proc.wait()
+        deadline = time.monotonic() + 10.0
+        while processes_of_group(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = processes_of_group(proc.pid)
+    finally:
+        for pid in processes_of_group(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+    assert not left, f"worker processes {left} outlived their parent by 10 s"
+    assert main(["run", str(problem), "--out", str(out), "--resume", "--workers", "2",
+                 "--no-figures", "--no-progress"]) == 0
+    assert digests(out) == reference["digests"]
+
+
 @pytest.mark.slow
 def test_dask_local_cluster_with_two_workers_matches_the_local_run(data, reference, tmp_path):
     tasks = expand(load_problem_file(write_problem(tmp_path / "tiny.py", data)), figure=False)

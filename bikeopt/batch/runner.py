@@ -116,7 +116,7 @@ def _stores(tasks, out) -> list:
     return [stores[t.source] for t in tasks]
 
 
-def prepare_data(tasks) -> list:
+def prepare_data(tasks, progress: bool | None = None) -> list:
     """Prepare each distinct experiment's data once, before the workers start.
 
     Locating a dataset, digesting its content and obtaining its FIR results happen here, in
@@ -126,6 +126,8 @@ def prepare_data(tasks) -> list:
     Parameters
     ----------
     tasks : sequence of Task
+    progress : bool, optional
+        Progress bar of an FIR step computed here; default: when stderr is a terminal.
 
     Returns
     -------
@@ -138,7 +140,7 @@ def prepare_data(tasks) -> list:
         data = t.problem.data
         if isinstance(data, Experiment):
             if data not in prepared:
-                prepared[data] = data.prepare()
+                prepared[data] = data.prepare(progress=progress)
             t = replace(t, products=prepared[data])
         out.append(t)
     return out
@@ -175,7 +177,7 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
     tasks = list(tasks)
     store_list = _stores(tasks, out)
     if prepare and spec.local_machine:
-        tasks = prepare_data(tasks)
+        tasks = prepare_data(tasks, progress=None if progress else False)
     unique = list({id(s): s for s in store_list}.values())
     # Ids are file names: unique within a folder; qualified by the folder when there are many.
     labels = [t.task_id if len(unique) == 1 else f"{s.out.name}/{t.task_id}"

@@ -5,6 +5,26 @@ from __future__ import annotations
 import argparse
 
 
+
+def expected(text: str, what: str) -> argparse.ArgumentTypeError:
+    """The error of an option value that is not ``what``.
+
+    The parser of :mod:`bikeopt.cli.main` prints it as ``bikeopt CMD: error: --OPTION = 'TEXT';
+    expected WHAT``, the one form of every bikeopt input error.
+
+    Parameters
+    ----------
+    text : str
+        The value as typed.
+    what : str
+        What was expected.
+
+    Returns
+    -------
+    argparse.ArgumentTypeError
+    """
+    return argparse.ArgumentTypeError(f"= {text!r}; expected {what}")
+
 def float_list(text: str) -> list[float]:
     """Comma-separated floats, e.g. ``-111.62,1.8`` (use ``--opt=-1,...`` for a leading minus).
 
@@ -25,8 +45,7 @@ def float_list(text: str) -> list[float]:
     try:
         return [float(part) for part in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a comma-separated list of numbers") from None
+        raise expected(text, "a comma-separated list of numbers") from None
 
 
 def speed_range(text: str) -> tuple[float, float, float]:
@@ -49,13 +68,13 @@ def speed_range(text: str) -> tuple[float, float, float]:
     """
     parts = text.split(":")
     if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP:STEP")
+        raise expected(text, "START:STOP:STEP")
     try:
         start, stop, step = (float(p) for p in parts)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not START:STOP:STEP of numbers") from None
+        raise expected(text, "START:STOP:STEP of numbers") from None
     if not step > 0 or not stop > start:
-        raise argparse.ArgumentTypeError(f"{text!r}: need START < STOP and STEP > 0")
+        raise expected(text, "START:STOP:STEP with START < STOP and STEP > 0")
     return start, stop, step
 
 
@@ -73,7 +92,7 @@ def names(text: str) -> tuple[str, ...]:
     """
     parts = tuple(p.strip() for p in text.split(",") if p.strip())
     if not parts:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of names")
+        raise expected(text, "a comma-separated list of names")
     return parts
 
 
@@ -81,9 +100,9 @@ def _integer(text: str, low: int, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        raise expected(text, what) from None
     if value < low:
-        raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+        raise expected(text, what)
     return value
 
 

@@ -13,6 +13,7 @@ single_blas_thread()  # before NumPy is imported (bikeopt.runtime says why)
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
+import re  # noqa: E402
 import sys  # noqa: E402
 
 from bikeopt import __version__  # noqa: E402
@@ -26,7 +27,25 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line (no usage dump) with exit status 2."""
 
     def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        self.exit(2, f"{self.prog}: error: {_one_form(message)} (see '{self.prog} --help')\n")
+
+
+_VALUE = re.compile(r"^argument (?P<opt>[^:]+): = (?P<rest>.+)$", re.S)
+_CHOICE = re.compile(r"^argument (?P<opt>[^:]+): invalid choice: (?P<value>.+?) "
+                     r"\(choose from (?P<choices>.+)\)$", re.S)
+_TYPE = re.compile(r"^argument (?P<opt>[^:]+): invalid (?P<type>\w+) value: (?P<value>.+)$", re.S)
+
+
+def _one_form(message: str) -> str:
+    """argparse's value errors in bikeopt's ``FIELD = VALUE; expected WHAT`` form."""
+    if m := _VALUE.match(message):
+        return f"{m['opt']} = {m['rest']}"
+    if m := _CHOICE.match(message):
+        return f"{m['opt']} = {m['value']}; expected one of {m['choices']}"
+    if m := _TYPE.match(message):
+        what = {"float": "a real number", "int": "a whole number"}.get(m["type"], m["type"])
+        return f"{m['opt']} = {m['value']}; expected {what}"
+    return message
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:

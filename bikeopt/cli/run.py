@@ -17,7 +17,7 @@ from bikeopt.batch.executors import ExecutorSpec
 from bikeopt.batch.outputs import fit_lines, write_outputs
 from bikeopt.batch.runner import run_batch
 from bikeopt.batch.tasks import expand
-from bikeopt.cli.common import float_list, names, non_negative_int, positive_int
+from bikeopt.cli.common import expected, float_list, names, non_negative_int, positive_int
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.problem import ESTIMATORS
@@ -45,8 +45,7 @@ def estimator_list(text: str) -> tuple[str, ...]:
     parts = names(text)
     bad = [p for p in parts if p not in ESTIMATORS]
     if bad:
-        raise argparse.ArgumentTypeError(f"unknown estimator {bad[0]!r}; expected some of "
-                                         f"{', '.join(ESTIMATORS)}")
+        raise expected(text, f"estimators among {', '.join(ESTIMATORS)} ({bad[0]!r} is not one)")
     return parts
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from bikeopt.cli.common import float_list
+from bikeopt.cli.common import expected, float_list
 from bikeopt.cli.outputs import add_force
 
 MODELS = ("zero-delay", "variable-delay", "vdrop", "dop", "cocontraction")
@@ -40,12 +40,11 @@ def pulse(text: str) -> tuple[float, float, float]:
     try:
         amplitude, duration, start = float_list(text)
     except (ValueError, argparse.ArgumentTypeError):
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not AMPLITUDE,DURATION,START (three numbers)") from None
+        raise expected(text, "AMPLITUDE,DURATION,START (three numbers)") from None
     if not all(math.isfinite(x) for x in (amplitude, duration, start)):
-        raise argparse.ArgumentTypeError(f"{text!r}: need three finite numbers")
+        raise expected(text, "three finite numbers")
     if duration <= 0 or start < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: need DURATION > 0 and START >= 0")
+        raise expected(text, "DURATION > 0 and START >= 0")
     return amplitude, duration, start
 
 

@@ -129,8 +129,14 @@ class Experiment:
         """The fields and the source, JSON-ready."""
         return {"source": self.source, **asdict(self)}
 
-    def prepare(self) -> DataProducts:
+    def prepare(self, progress: bool | None = None) -> DataProducts:
         """Locate the dataset, digest its content and obtain its FIR results.
+
+        Parameters
+        ----------
+        progress : bool, optional
+            Progress bar if the FIR step has to be computed; default: when stderr is a
+            terminal.
 
         Returns
         -------
@@ -146,7 +152,7 @@ class Experiment:
                 given.file(name)
             fir = given.folder
         else:
-            fir = fir_results(path, digest=digest).folder
+            fir = fir_results(path, digest=digest, progress=progress).folder
         return DataProducts(dataset=digest, path=str(path), fir=str(fir))
 
     def load(self, speed: float, channels, products: DataProducts | None = None,

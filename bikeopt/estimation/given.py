@@ -52,8 +52,14 @@ class GivenRuns:
         return {"source": "given", "label": self.label, "targets": self.source,
                 "runs": [r.run_id for r in self.runs], "digest": self.digest}
 
-    def prepare(self) -> None:
-        """Nothing to prepare."""
+    def prepare(self, progress: bool | None = None) -> None:
+        """Nothing to prepare.
+
+        Parameters
+        ----------
+        progress : bool, optional
+            Unused (the runs are in memory).
+        """
         return None
 
     def load(self, speed: float, channels, products=None, rate: float = 200.0):
