@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 
 
-
 def expected(text: str, what: str) -> argparse.ArgumentTypeError:
     """The error of an option value that is not ``what``.
 

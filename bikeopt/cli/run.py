@@ -8,7 +8,6 @@ summary figures are written at the end from every finished fit.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path
