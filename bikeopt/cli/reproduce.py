@@ -20,8 +20,10 @@ def register(sub) -> None:
     """
     p = sub.add_parser("reproduce", help="reproduce the thesis's tables into results/",
                        description="Fit the thesis's problem files (Tables 3.2, 3.3, 3.4, D.1, "
-                       "4.1) as one resumable batch, evaluate Table 3.1 on the validation "
-                       "subset, and write a Markdown report beside the thesis's numbers.")
+                       "4.1) as one resumable batch, with every estimator, evaluate Table 3.1 on "
+                       "the validation subset, and write a Markdown report: the thesis's numbers "
+                       "beside ours, with intervals, and each estimator's recovery of the "
+                       "generating gains.")
     p.add_argument("--problems", help="folder of the thesis's problem files (default: the "
                    "ones installed with bikeopt, bikeopt.problems)")
     p.add_argument("--out", default="results/reproduction",
@@ -40,6 +42,10 @@ def register(sub) -> None:
                    help="no fitting: rebuild Table 3.1 and the report from the stored fits")
     p.add_argument("--starts", type=positive_int,
                    help="starts per fit (default: each problem file's)")
+    p.add_argument("--no-recovery", action="store_true",
+                   help="fit only the problem files' own (thesis) estimator; by default every "
+                   "grid point is also fitted with the output-error estimators for the "
+                   "report's recovery section (three times the fits)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -62,7 +68,8 @@ def run(args) -> int:
     only = [s.strip() for s in args.only.split(",")] if args.only else None
     changes = {"starts": args.starts} if args.starts is not None else None
     plan = report.plan(args.problems, args.out, only=only, changes=changes,
-                       figure=not args.no_figures, provenance={"command": " ".join(sys.argv)})
+                       figure=not args.no_figures, provenance={"command": " ".join(sys.argv)},
+                       recovery=not args.no_recovery)
     if args.status:
         for line in report.estimate(plan, report.collect(plan),
                                     args.workers or available_cores()):

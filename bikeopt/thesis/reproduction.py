@@ -26,7 +26,9 @@ from bikeopt.batch.store import TaskStore, durable_write
 from bikeopt.batch.tasks import expand
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.fit import vaf_energy
+from bikeopt.estimation.problem import ESTIMATORS
 from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.thesis.recovery import generator_settings, truth_of
 from bikeopt.thesis.report import render
 
 
@@ -71,12 +73,16 @@ class Plan:
         Problem file path -> output folder.
     out : Path
         Root folder of the reproduction (``report.md`` goes there).
+    tables : frozenset of str
+        Ids of the tasks fitted with their problem file's own estimator: those the thesis's
+        tables are compared with; the others are the recovery section's other estimators.
     """
 
     parts: tuple
     tasks: tuple
     outs: dict
     out: Path
+    tables: frozenset = frozenset()
 
     def tasks_of(self, part: Part) -> list:
         """The tasks of one part (those expanded from its problem file).
@@ -107,6 +113,22 @@ class Plan:
         """
         return self.out / part.stem
 
+    def of_tables(self, found: dict) -> dict:
+        """``found`` restricted to the fits the thesis's tables are compared with.
+
+        Parameters
+        ----------
+        found : dict
+            Stored fits by problem file stem (:func:`collect`).
+
+        Returns
+        -------
+        dict
+            The same mapping with only the tasks of :attr:`tables`.
+        """
+        return {stem: [(t, r) for t, r in rows if t.task_id in self.tables]
+                for stem, rows in found.items()}
+
 
 def problems_folder() -> Path:
     """The folder of the thesis's problem files installed with bikeopt (``bikeopt.problems``)."""
@@ -114,7 +136,7 @@ def problems_folder() -> Path:
 
 
 def plan(problems=None, out="results/reproduction", only=None, changes=None,
-         figure: bool = True, provenance: dict | None = None) -> Plan:
+         figure: bool = True, provenance: dict | None = None, recovery: bool = True) -> Plan:
     """The tasks of the reproduction.
 
     Parameters
@@ -131,6 +153,9 @@ def plan(problems=None, out="results/reproduction", only=None, changes=None,
         Render each fit's figure.
     provenance : dict, optional
         Stored in every result.
+    recovery : bool
+        Also fit every grid point with the other estimators of
+        :data:`bikeopt.estimation.ESTIMATORS`, for the report's recovery section.
 
     Returns
     -------
@@ -146,13 +171,18 @@ def plan(problems=None, out="results/reproduction", only=None, changes=None,
         parts = tuple(p for p in PARTS if p.stem in only or p.table in only)
     out = Path(out)
     folder = Path(problems) if problems is not None else problems_folder()
-    tasks, outs = [], {}
+    tasks, outs, own = [], {}, set()
     for part in parts:
         pfile = load_problem_file(folder / f"{part.stem}.py")
-        tasks += expand(pfile, changes=changes, figure=figure, provenance=provenance)
+        mine = expand(pfile, changes=changes, figure=figure, provenance=provenance)
+        own |= {t.task_id for t in mine}
+        others = [e for e in ESTIMATORS if e != mine[0].problem.estimator] if recovery else []
+        tasks += mine + (expand(pfile, changes=changes, figure=figure, provenance=provenance,
+                                estimators=others) if others else [])
         outs[str(pfile.path)] = out / part.stem
     tasks = [replace(t, index=k) for k, t in enumerate(tasks)]
-    return Plan(parts=parts, tasks=tuple(tasks), outs=outs, out=out)
+    return Plan(parts=parts, tasks=tuple(tasks), outs=outs, out=out, tables=frozenset(own))
+
 
 
 def collect(p: Plan) -> dict:
@@ -264,7 +294,7 @@ def table_3_1(p: Plan, found: dict) -> list[dict]:
         :func:`validation_vafs`.
     """
     rows = []
-    for task, result in found.get("vdrop_lateral", []):
+    for task, result in p.of_tables(found).get("vdrop_lateral", []):
         if task.problem.condition != "haptics-on" or not result.succeeded:
             continue
         row = validation_vafs(task.problem, result.estimates)
@@ -274,51 +304,6 @@ def table_3_1(p: Plan, found: dict) -> list[dict]:
         durable_write(p.out / "table_3_1.json", text.encode())
     return rows
 
-
-def _truth_file(result) -> dict:
-    """``truth.json`` of the dataset a result was fitted to ({} if it has none)."""
-    path = result.diagnostics.get("data", {}).get("path")
-    file = Path(path) / "truth.json" if path else None
-    return json.loads(file.read_text()) if file is not None and file.is_file() else {}
-
-
-def truth_of(result) -> dict | None:
-    """The gains that generated the fitted run (synthetic data), or None.
-
-    Parameters
-    ----------
-    result : FitResult
-
-    Returns
-    -------
-    dict or None
-    """
-    runs = result.diagnostics.get("data", {}).get("runs") or []
-    truth = _truth_file(result)
-    if not runs or runs[0] not in truth.get("runs", {}):
-        return None
-    return dict(truth["runs"][runs[0]]["gains"])
-
-
-def generator_settings(found: dict) -> dict:
-    """Generator settings of the datasets behind the stored fits, by dataset name.
-
-    Parameters
-    ----------
-    found : dict
-        From :func:`collect`.
-
-    Returns
-    -------
-    dict
-    """
-    settings = {}
-    for rows in found.values():
-        for _, r in rows[:1]:
-            truth = _truth_file(r)
-            if truth:
-                settings[r.problem.data.dataset] = truth.get("generator", {}).get("settings", {})
-    return settings
 
 
 def estimate(p: Plan, found: dict, workers: int) -> list[str]:
