@@ -93,7 +93,7 @@ def test_run_refuses_zero_starts(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["run", str(PROBLEMS / "vdrop_lateral.py"), "--starts", "0"])
     assert exit_.value.code == 2
-    assert "argument --starts: '0' is not a whole number >= 1" in capsys.readouterr().err
+    assert "--starts = '0'; expected a whole number >= 1" in capsys.readouterr().err
 
 
 def test_temporaries_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):

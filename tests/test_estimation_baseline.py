@@ -229,7 +229,7 @@ def test_compare_rejects_zero_starts(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["compare", str(path), "--starts", "0"])
     assert exit_.value.code == 2
-    assert "argument --starts: '0' is not a whole number >= 1" in capsys.readouterr().err
+    assert "--starts = '0'; expected a whole number >= 1" in capsys.readouterr().err
 
 
 def test_compare_rejects_a_keyword_the_problem_lacks(tmp_path, capsys):

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from bikeopt.data.resample import resample_run
 from bikeopt.errors import BikeoptInputError
 
 FORMAT_NAME = "bikeopt-dataset"
@@ -342,8 +343,6 @@ class Dataset:
         -------
         Dataset
         """
-        from bikeopt.data.resample import resample_run
-
         runs = tuple(resample_run(r, sample_rate) for r in self.runs)
         return replace(self, runs=runs, sample_rate=float(sample_rate))
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation.multistart import bounds
+from bikeopt.estimation.multistart import bounds, start_box
 from bikeopt.estimation.uncertainty import covariances
 
 
@@ -196,8 +196,6 @@ def gene_box(cost) -> tuple[np.ndarray, np.ndarray]:
     cost : GrayBoxCost
         Its free gains are the genes (box: :func:`~bikeopt.estimation.multistart.start_box`).
     """
-    from bikeopt.estimation.multistart import start_box
-
     return start_box(cost)
 
 

@@ -6,6 +6,7 @@ of a raw folder (:mod:`bikeopt.sensors.rawdir`) and writes all five figures.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -13,7 +14,20 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from bikeopt.errors import BikeoptInputError
 from bikeopt.plots import save
+from bikeopt.sensors import (
+    fusion,
+    magnetometer,
+    orientation,
+    pipeline,
+    pseudoroll,
+    rawdir,
+    rawlog,
+    torque,
+)
+from bikeopt.sensors.states import Settings, estimate_states
+from bikeopt.sensors.synthdir import read_signal_table
 
 
 def _truth_line(ax, time, truth, scale=1.0):
@@ -217,19 +231,6 @@ def raw_folder_figures(raw_dir, out_dir, run_id: str | None = None, settings=Non
         ``fig_b4_heading.png`` (with magnetometer columns), ``fig_c2_steer.png``,
         ``fig_c4_oscillation.png`` (with oscillation tests).
     """
-    from bikeopt.errors import BikeoptInputError
-    from bikeopt.sensors import (
-        fusion,
-        magnetometer,
-        orientation,
-        pipeline,
-        pseudoroll,
-        rawdir,
-        rawlog,
-        torque,
-    )
-    from bikeopt.sensors.states import Settings, estimate_states
-
     settings = settings or Settings()
     manifest = rawdir.read_raw_manifest(raw_dir)
     calibration = pipeline.calibrate(manifest)
@@ -300,10 +301,6 @@ def raw_folder_figures(raw_dir, out_dir, run_id: str | None = None, settings=Non
 
 def _truth_for(manifest, entry, log_time) -> dict:
     """Ground-truth signals of a synthetic ride on the log's time grid (empty if unknown)."""
-    import json
-
-    from bikeopt.sensors.synthdir import read_signal_table
-
     if manifest.truth is None:
         return {}
     try:

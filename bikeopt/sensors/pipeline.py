@@ -9,9 +9,13 @@ B.15 hard iron, C.2-C.4 handlebar) into a :class:`~bikeopt.sensors.states.Sensor
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
+from bikeopt.data import Run
+from bikeopt.data.resample import resample_run
+from bikeopt.data.writer import DatasetWriter
 from bikeopt.errors import BikeoptInputError
 from bikeopt.sensors import rawlog, torque
 from bikeopt.sensors.calibration import from_static_logs
@@ -19,6 +23,7 @@ from bikeopt.sensors.magnetometer import fit_hard_iron
 from bikeopt.sensors.rawdir import RawManifest, RawRun, read_raw_manifest
 from bikeopt.sensors.states import SensorCalibration, Settings, estimate_states
 from bikeopt.sensors.steerbywire import Handlebar
+from bikeopt.sensors.synthdir import read_signal_table
 
 
 def calibrate(manifest: RawManifest, knot_spacing: float = 0.05) -> SensorCalibration:
@@ -79,9 +84,6 @@ def convert(raw_dir, out, settings: Settings | None = None, sample_rate: float |
     Path
         ``out``.
     """
-    from bikeopt.data.resample import resample_run
-    from bikeopt.data.writer import DatasetWriter
-
     settings = settings or Settings()
     manifest = read_raw_manifest(raw_dir)
     calibration = calibrate(manifest)
@@ -105,8 +107,6 @@ def convert(raw_dir, out, settings: Settings | None = None, sample_rate: float |
 
 def _convert_run(manifest: RawManifest, entry: RawRun, calibration: SensorCalibration,
                  settings: Settings):
-    from bikeopt.data import Run
-
     log = rawlog.load_raw_log(manifest.path(entry.file), "ride", manifest.sample_rate)
     states = estimate_states(log, calibration, settings, entry.quiet or settings.default_quiet,
                              entry.trim_start)
@@ -120,9 +120,6 @@ def _read_truth(manifest: RawManifest):
     (signals, order))."""
     if manifest.truth is None:
         return None, {}
-    import json
-
-    from bikeopt.sensors.synthdir import read_signal_table
 
     where = str(manifest.path(manifest.truth))
     try:

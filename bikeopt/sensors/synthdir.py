@@ -16,11 +16,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from bikeopt.data.runfiles import encode_run
+from bikeopt.data.writer import dumps_json, prepare_folder
 from bikeopt.errors import BikeoptInputError
+from bikeopt.io import atomic_write_bytes, inside, path_kind
 from bikeopt.sensors import rawlog, synthetic
 from bikeopt.sensors.rawdir import RAW_MANIFEST, RawManifest, RawRun, write_raw_manifest
 from bikeopt.sensors.steerbywire import DoublePDGains, Handlebar
-from bikeopt.sensors.truth import Truth
+from bikeopt.sensors.truth import Truth, demo_truth
 
 
 @dataclass(frozen=True)
@@ -93,7 +96,6 @@ def write_synthetic_raw_dir(out, rides, seed: int = 0,
     gains = gains or DoublePDGains()
     handlebar = handlebar or Handlebar()
     out = Path(out)
-    from bikeopt.data.writer import prepare_folder
 
     prepare_folder(out, overwrite, owned=RAW_OWNED, subfolders=RAW_SUBFOLDERS,
                    manifest=RAW_MANIFEST)
@@ -151,8 +153,6 @@ RAW_SUBFOLDERS = ("runs", "calibration", "truth")
 def _copy_truth(source: Path, out: Path) -> None:
     """Copy a dataset's truth.json and the regular files of its truth/ folder (links and files
     outside the dataset are skipped), each atomically."""
-    from bikeopt.io import atomic_write_bytes, inside, path_kind
-
     atomic_write_bytes(out / "truth.json", (source / "truth.json").read_bytes())
     if path_kind(source / "truth") != "a folder":
         return
@@ -167,10 +167,6 @@ TRUTH_SIGNALS = ("time", "w", "phidot", "deltadot", "phi", "delta", "psi", "psid
 
 
 def _write_truth(out: Path, rides, seed: int, lead_in: float) -> None:
-    from bikeopt.data.runfiles import encode_run
-    from bikeopt.data.writer import dumps_json
-    from bikeopt.io import atomic_write_bytes
-
     signals = {}
     for ride in rides:
         t = ride.truth
@@ -204,8 +200,6 @@ def demo_rides(n: int = 2, seed: int = 0, duration: float = 30.0,
     -------
     list of RideSpec
     """
-    from bikeopt.sensors.truth import demo_truth
-
     rides = []
     for i in range(n):
         speed = float(speeds[i % len(speeds)])

@@ -17,6 +17,7 @@ from scipy.linalg import expm, solve_continuous_are
 from scipy.signal import butter, lfilter
 
 from bikeopt.errors import BikeoptInputError, require_positive
+from bikeopt.model import bicycle
 
 SIGNALS = ("phi", "delta", "psi", "phidot", "deltadot", "psidot", "T_delta", "w")
 """Signals of a :class:`Truth`, besides ``time`` and ``speed``."""
@@ -198,8 +199,6 @@ def demo_truth(seed: int = 0, duration: float = 30.0, speed: float = 4.5,
     -------
     Truth
     """
-    from bikeopt.model import bicycle
-
     duration = require_positive("duration", duration, "demo truth")
     rate = require_positive("rate", rate, "demo truth")
     haptics = {"haptics-on": "on", "haptics-off": "off"}.get(condition)
