@@ -19,7 +19,7 @@ from bikeopt import __version__  # noqa: E402
 from bikeopt.errors import BikeoptError  # noqa: E402
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
-               "compare", "reproduce")
+               "compare", "reproduce", "identifiability")
 
 
 class _Parser(argparse.ArgumentParser):
