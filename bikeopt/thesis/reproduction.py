@@ -28,6 +28,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.fit import vaf_energy
 from bikeopt.estimation.problem import ESTIMATORS
 from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.thesis.identifiability_section import identifiability_section
 from bikeopt.thesis.recovery import generator_settings, truth_of
 from bikeopt.thesis.report import render
 
@@ -379,5 +380,8 @@ def write_report(p: Plan, found: dict, rows_3_1: list, summary=None) -> Path:
         The report.
     """
     truths = {part.stem: [truth_of(r) for _, r in found.get(part.stem, [])] for part in p.parts}
-    text = render(p, found, truths, rows_3_1, generator_settings(found), summary)
+    steering = "cocontraction_steering"
+    extra = (identifiability_section(found[steering], truths[steering])
+             if found.get(steering) else [])
+    text = render(p, found, truths, rows_3_1, generator_settings(found), summary, extra)
     return durable_write(p.out / "report.md", text.encode())
