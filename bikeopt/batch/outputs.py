@@ -58,6 +58,9 @@ def _figure(draw, path: Path, log) -> list[Path]:
 def fit_lines(results) -> list[str]:
     """Per fit: cost, estimator, starts at the best cost, then each gain with its interval.
 
+    Where the estimator has a bias correction, the corrected estimate (the interval's centre)
+    is printed beside the estimate.
+
     Parameters
     ----------
     results : sequence of FitResult
@@ -70,12 +73,16 @@ def fit_lines(results) -> list[str]:
     """
     lines = []
     for r in results:
+        corrected = r.estimate_corrected or {}
         lines.append(f"  {r.problem.name} ({r.estimator} estimator): V_N={r.cost:.4g}, "
                      f"{r.n_at_best}/{len(r.starts)} starts at best; 95 % intervals: "
                      f"{r.interval_method}")
+        if corrected:
+            lines.append(f"    {'gain':<12} {'estimate':>10}  {'corrected':>10}  95 % interval")
         for g, v in r.estimates.items():
             lo, hi = r.interval_95.get(g, (float("nan"), float("nan")))
             unit = r.units.get(g, "")
-            note = " (at a bound)" if g in r.at_bound else ""
-            lines.append(f"    {g:<12} {v:>10.4g}  [{lo:.4g}, {hi:.4g}] {unit}{note}")
+            note = " (estimate at a bound)" if g in r.at_bound else ""
+            middle = f"  {corrected[g]:>10.4g}" if g in corrected else ""
+            lines.append(f"    {g:<12} {v:>10.4g}{middle}  [{lo:.4g}, {hi:.4g}] {unit}{note}")
     return lines

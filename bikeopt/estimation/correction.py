@@ -6,13 +6,18 @@ made the data: the torque-effort term of eq. 3.12 pulls the gains toward small s
 the targets (1-5 %). Both are deterministic functions of the gains. Let ``g(theta)`` be the
 estimate the fit would return on the pipeline replayed without noise from gains ``theta``
 (:class:`bikeopt.estimation.replay.Replay`). The corrected estimate solves
-``g(theta*) = theta_hat`` by the fixed-point iteration
-``theta_{k+1} = theta_k + (theta_hat - g(theta_k))``, ``theta_0 = theta_hat`` (one step of it is
-the classical bootstrap bias correction; iterating it inverts the bias map when the bias
-depends on the gains). Near the solution ``theta_hat - theta* ~ D (theta - theta*)`` with
-``D = dg/dtheta``, so the corrected covariance is ``D^-1 C D^-T`` (``C`` the estimate's).
+``g(theta*) = theta_hat`` by the iteration ``theta_{k+1} = theta_k + D^-1 (theta_hat -
+g(theta_k))``, ``theta_0 = theta_hat``, ``D = dg/dtheta`` at the first replay (with ``D = I``
+one step is the classical bootstrap bias correction; iterating inverts the bias map when the
+bias depends on the gains). Near the solution ``theta_hat - theta* ~ D (theta - theta*)``, so
+the corrected covariance is ``D^-1 C D^-T`` (``C`` the estimate's).
 Each ``g`` is a few exact Newton steps from ``theta_hat`` on the replayed cost
 (:meth:`Replay.newton`); ``D`` comes from the implicit function theorem.
+
+A gain the estimator puts at a bound is not thereby known: the effort term pushes the roll
+gain of VDROP at 2.8 m/s to its -250 bound from a rider whose gain is -226. For such a gain the
+statistic matched is the cost's gradient at the bound (the data's pull beyond it) instead of
+the estimate, which identifies the gain as long as the gradient moves with it.
 """
 
 from __future__ import annotations
@@ -34,11 +39,12 @@ class BiasCorrection:
     estimate : ndarray, shape (p,)
         ``theta*`` (clipped to the bounds).
     bias : ndarray, shape (p,)
-        ``g(theta*) - theta*``: the estimator's bias at the corrected gains.
+        ``g(theta*) - theta*``: the estimator's bias at the corrected gains (for a gain at a
+        bound, the bound minus the corrected gain).
     jacobian : ndarray, shape (p, p)
-        ``dg/dtheta`` at ``theta*``.
+        ``D = ds/dtheta`` at ``theta*`` (rows of bound gains: their gradient).
     cov : ndarray, shape (p, p)
-        ``D^-1 C D^-T``.
+        ``D^-1 C_s D^-T``, ``C_s`` the statistic's covariance.
     iterations : int
     converged : bool
         The last step moved every gain by less than the tolerance.
@@ -67,9 +73,16 @@ class BiasCorrection:
                 "failures": list(self.failures)}
 
 
-def correct(replay, theta_hat, cov, lower, upper, at_bound=None, iterations: int = 8,
-            rtol: float = 1e-4) -> BiasCorrection:
+def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradient=None,
+            cov_free=None, iterations: int = 8, rtol: float = 1e-4) -> BiasCorrection:
     """Correct ``theta_hat`` for the bias of the estimator ``replay`` replays.
+
+    The statistic matched is ``s = (theta_F, lambda_B)``: the free gains' estimates and, for the
+    gains ``B`` at a bound, the cost's gradient there (the pull of the data beyond the bound).
+    A gain at its bound carries no estimate, but its gradient moves smoothly with the gains
+    that made the data, so the corrected gain can leave the bound (where a bound hid the bias).
+    The iteration is ``theta_{k+1} = theta_k + D^-1 (s_hat - s(theta_k))`` with ``D = ds/dtheta``
+    at the first replay (a chord method; ``D`` is close to the identity for the free gains).
 
     Parameters
     ----------
@@ -77,14 +90,20 @@ def correct(replay, theta_hat, cov, lower, upper, at_bound=None, iterations: int
         The fit's pipeline.
     theta_hat : array_like, shape (p,)
         The estimate.
-    cov : array_like, shape (p, p)
-        Its covariance (the sandwich); NaN rows for gains at a bound are allowed.
     lower, upper : array_like, shape (p,)
         Bounds of the gains (the corrected estimate stays inside).
     at_bound : array_like of bool, shape (p,), optional
-        Gains at a bound: they keep their estimate and are left out of ``D``.
+        Gains at a bound.
+    hessian : ndarray, shape (p, p), optional
+        Exact Hessian of the fitted ``V_N`` at ``theta_hat``; needed with ``cov_free``.
+    gradient : ndarray, shape (p,), optional
+        Gradient of the fitted ``V_N`` at ``theta_hat`` (the ``lambda_B`` of the data); without
+        it the gains at a bound keep their estimate.
+    cov_free : ndarray, shape (p, p), optional
+        ``H^-1 Var(grad V_N) H^-1`` with every gain free (the interval method's); the
+        corrected covariance is ``D^-1 A Var(grad V_N) A' D^-T`` with ``A = ds/d(grad V_N)``.
     iterations : int
-        Fixed-point steps at most.
+        Steps at most.
     rtol : float
         Stop when a step moves every gain by less than ``rtol * max(|theta|, 1)``.
 
@@ -96,55 +115,108 @@ def correct(replay, theta_hat, cov, lower, upper, at_bound=None, iterations: int
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     if iterations < 1:
         raise BikeoptInputError("iterations", iterations, "at least 1")
-    fixed = (np.zeros(theta_hat.size, bool) if at_bound is None
-             else np.asarray(at_bound, dtype=bool))
+    p = theta_hat.size
+    bound = np.zeros(p, bool) if at_bound is None else np.asarray(at_bound, dtype=bool)
+    matched = bound & (gradient is not None)  # bound gains whose gradient is matched
+    kept = bound & ~matched
     failures = []
 
-    def g(theta):
-        x, cost = replay.newton(replay.records(theta), theta_hat, fixed)
+    def statistic(theta):
+        """``(s(theta), replayed cost, image)``: the replay's estimate with its bound gains'
+        gradient in their place."""
+        x, cost = replay.newton(replay.records(theta), theta_hat, bound, bounded=False)
         if x is None:
             failures.append(f"replay at {np.round(theta, 6).tolist()} did not converge")
-        return x, cost
+            return None, cost, None
+        return np.where(matched, cost.gradient(x), x), cost, x
 
+    s_hat = np.where(matched, gradient if gradient is not None else 0.0, theta_hat)
     scale = np.maximum(np.abs(theta_hat), 1.0)
     theta, history, converged = theta_hat.copy(), [tuple(theta_hat)], False
-    image, cost = None, None
+    s, cost, image, step = None, None, None, None
     for _ in range(iterations):
-        image, cost = g(theta)
-        if image is None:
+        s, cost, image = statistic(theta)
+        if s is None:
             break
-        new = np.where(fixed, theta_hat, np.clip(theta + (theta_hat - image), lower, upper))
+        # The chord's D from the first replay, renewed once when the step has moved far from
+        # where it was taken (several gains at bounds converge slowly on the first one).
+        if step is None or len(history) == 3:
+            step = _step_matrix(_jacobian(cost, image, theta, bound), matched, kept)
+        new = np.where(kept, theta_hat, np.clip(theta + step @ (s_hat - s), lower, upper))
         history.append(tuple(new))
         moved = np.max(np.abs(new - theta) / scale)
         theta = new
         if moved < rtol:
             converged = True
             break
-    p = theta.size
     bias = (image - theta) if image is not None else np.full(p, np.nan)
-    D = _jacobian(cost, image, theta) if image is not None else np.full((p, p), np.nan)
-    C = np.asarray(cov, dtype=float)
-    good = ~fixed & np.isfinite(np.diag(C)) & np.all(np.isfinite(D), axis=0)
+    D = _jacobian(cost, image, theta, bound) if image is not None else np.full((p, p), np.nan)
     cov_star = np.full((p, p), np.nan)
-    if good.any():
-        Di = np.linalg.inv(D[np.ix_(good, good)])
-        cov_star[np.ix_(good, good)] = Di @ C[np.ix_(good, good)] @ Di.T
+    use = ~kept & np.all(np.isfinite(D), axis=1)
+    if cov_free is not None and hessian is not None and use.any() and np.all(
+            np.isfinite(cov_free)):
+        H = np.asarray(hessian, dtype=float)
+        V = H @ np.asarray(cov_free, dtype=float) @ H  # Var(grad V_N)
+        A = _statistic_map(H, bound, matched)
+        C = A @ V @ A.T
+        idx = np.ix_(use, use)
+        try:
+            Di = np.linalg.inv(D[idx])
+            cov_star[idx] = Di @ C[idx] @ Di.T
+        except np.linalg.LinAlgError:
+            failures.append("ds/dtheta is singular: no corrected covariance")
     return BiasCorrection(names=tuple(replay.problem.rider.free_gains), estimate=theta,
                           bias=bias, jacobian=D, cov=cov_star, iterations=len(history) - 1,
                           converged=converged, history=tuple(history),
                           failures=tuple(failures))
 
 
-def _jacobian(cost, phi, theta) -> np.ndarray:
-    """``dg/dtheta`` by the implicit function theorem, the targets taken as model outputs.
+def _step_matrix(D, matched, kept) -> np.ndarray:
+    """``D^-1`` over the gains that move (the kept ones get no step)."""
+    p = D.shape[0]
+    move = ~kept
+    step = np.zeros((p, p))
+    if not move.any():
+        return step
+    sub = D[np.ix_(move, move)]
+    if not np.all(np.isfinite(sub)) or np.linalg.cond(sub) > 1e12:
+        # No usable derivative: the plain fixed point for the free gains, none for the others.
+        step[np.ix_(move & ~matched, move & ~matched)] = np.eye(int(np.sum(move & ~matched)))
+        return step
+    step[np.ix_(move, move)] = np.linalg.inv(sub)
+    return step
 
-    ``g(theta) = argmin_phi V(phi; t(theta))`` with fit terms ``w (yhat(phi) - t)^2 / s^2``, so
-    ``dg/dtheta = H^-1 (2/N) sum_c (w_c / s_c^2) J_c(phi)' dt_c/dtheta``; with ``t(theta)`` the
-    model's own outputs at ``theta``, ``dt/dtheta = J(theta)``. The non-parametric step's own
-    distortion of the targets is left out of the derivative (it moves the targets by a few
-    percent; its derivative changes ``D`` by as much).
+
+def _statistic_map(H, bound, matched) -> np.ndarray:
+    """``A = ds/d(grad V_N)`` to first order: ``theta_F ~ -H_FF^-1 g_F`` and
+    ``lambda_B ~ g_B - H_BF H_FF^-1 g_F`` (``g`` the gradient at the true gains)."""
+    p = H.shape[0]
+    F = ~bound
+    A = np.zeros((p, p))
+    if F.any():
+        HFi = np.linalg.inv(H[np.ix_(F, F)])
+        A[np.ix_(F, F)] = -HFi
+        if matched.any():
+            A[np.ix_(matched, F)] = -H[np.ix_(matched, F)] @ HFi
+    A[matched, matched] = 1.0
+    return A
+
+
+def _jacobian(cost, phi, theta, bound=None) -> np.ndarray:
+    """``ds/dtheta`` by the implicit function theorem, the targets taken as model outputs.
+
+    ``g(theta) = argmin_phi V(phi; t(theta))`` over the free gains ``F`` (the bound ones ``B``
+    held) with fit terms ``w (yhat(phi) - t)^2 / s^2``; ``X = (2/N) sum_c (w_c / s_c^2)
+    J_c(phi)' dt_c/dtheta`` and ``dt/dtheta = J(theta)`` (the model's own outputs), so
+    ``dg_F/dtheta = H_FF^-1 X_F`` and the bound gains' gradient moves by
+    ``dlambda_B/dtheta = H_BF dg_F/dtheta - X_B``. The non-parametric step's own distortion of
+    the targets is left out of the derivative (it moves the targets by a few percent; its
+    derivative changes ``D`` by as much).
     """
     H = cost.hessian(phi)
+    p = H.shape[0]
+    B = np.zeros(p, bool) if bound is None else np.asarray(bound, dtype=bool)
+    F = ~B
     fit_terms = [k for k, t in enumerate(cost.terms) if t.kind == "fit"]
     cross = np.zeros_like(H)
     K_phi, K_theta = cost.full_gains(phi), cost.full_gains(theta)
@@ -157,4 +229,9 @@ def _jacobian(cost, phi, theta) -> np.ndarray:
             t = cost.terms[k]
             cross += (2.0 * t.weight / t.scale**2 / cost.n_samples
                       * J_phi[:, n, :].T @ J_theta[:, n, :])
-    return np.linalg.solve(H, cross)
+    D = np.zeros((p, p))
+    if F.any():
+        D[F] = np.linalg.solve(H[np.ix_(F, F)], cross[F])
+    if B.any():
+        D[B] = H[np.ix_(B, F)] @ D[F] - cross[B]
+    return D

@@ -124,7 +124,8 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     chosen = methods[settings.interval]
     fix = None
     if replay is not None:
-        fix = correct(replay, theta, chosen.cov, lower, upper, bound)
+        fix = correct(replay, theta, lower, upper, bound, hessian=H,
+                      gradient=cost.gradient(theta), cov_free=chosen.cov_free)
         chosen = intervals.corrected(chosen, fix, lower, upper)
         methods[f"{settings.interval}-corrected"] = chosen
         diagnostics["bias_correction"] = fix.to_dict()

@@ -70,6 +70,9 @@ class Intervals:
         Correlation matrix of the free gains (NaN rows for gains at a bound).
     cov : ndarray, shape (p, p)
         The covariance behind :attr:`std` [gain units squared].
+    cov_free : ndarray, shape (p, p), optional
+        The same covariance with every gain free, ``H^-1 Var(grad V_N) H^-1`` (the bias
+        correction's statistic covariance); None for the classical forms.
     """
 
     method: str
@@ -82,6 +85,7 @@ class Intervals:
     details: dict = field(default_factory=dict)
     correlation: np.ndarray = field(default=None, repr=False)
     cov: np.ndarray = field(default=None, repr=False)
+    cov_free: np.ndarray = field(default=None, repr=False)
 
     def pairs(self) -> dict:
         """Gain -> ``[lower, upper]`` (the ``interval_95`` of a result)."""
@@ -164,6 +168,7 @@ def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=
     out = _wald(list(cost.free), theta, cov, normal_critical_value(level), "parametric", level,
                 {"remnant_std": noise.remnant_std, "sensor_std": noise.sensor_std,
                  "noise from": "measured residuals" if meat else "fit residuals"})
+    out = replace(out, cov_free=cov_free)
     return _bounded(out, cost, theta, hessian, lower, upper, at_bound, cov_free, profile)
 
 
@@ -207,6 +212,7 @@ def sandwich(cost, theta, hessian, lower, upper, at_bound, n_residuals: int, lev
                  "bandwidth_samples": hac.bandwidth, "n_samples": hac.n_samples,
                  "n_effective": hac.n_effective, "critical_value": "fixed-b (Kiefer & "
                  "Vogelsang 2005)", "scores": "measured residuals" if meat else "fit residuals"})
+    out = replace(out, cov_free=free.cov)
     return _bounded(out, cost, theta, hessian, lower, upper, at_bound, free.cov, profile)
 
 

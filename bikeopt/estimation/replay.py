@@ -204,7 +204,8 @@ class Replay:
         lower, upper = bounds(cost)
         return run_start(cost, 0, np.clip(x0, lower, upper), lower, upper, ipopt_options)
 
-    def newton(self, records, x0, fixed=None, steps: int = 6, rtol: float = 1e-10):
+    def newton(self, records, x0, fixed=None, steps: int = 6, rtol: float = 1e-10,
+               bounded: bool = True):
         """Minimise the replayed cost by Newton steps from a nearby ``x0``.
 
         For replays close to the fitted data (bias correction) a few exact Newton steps reach
@@ -220,6 +221,10 @@ class Replay:
             Newton steps at most.
         rtol : float
             Stop when a step is below ``rtol * max(|x|, 1)``.
+        bounded : bool
+            Keep the steps inside the gains' bounds. Without, the free gains follow the cost's
+            local minimum wherever it is: the smooth map a bias correction inverts (its
+            solution maps onto the interior estimate, so the bounds do not matter there).
 
         Returns
         -------
@@ -229,7 +234,7 @@ class Replay:
             The replayed cost.
         """
         cost = self.cost(records)
-        lower, upper = bounds(cost)
+        lower, upper = bounds(cost) if bounded else (-np.inf, np.inf)
         x = np.clip(np.asarray(x0, dtype=float), lower, upper)
         free = ~np.asarray(fixed, dtype=bool) if fixed is not None else np.ones(x.size, bool)
         value = cost.value(x)

@@ -62,6 +62,9 @@ def fit_signals(run, out, names, dt, title="", seconds=10.0, measured=None):
 def gains_vs_speed(results, title=""):
     """Each gain against speed per condition, with its 95 % interval as the error bar.
 
+    Where a fit has a bias-corrected estimate the bar is drawn around it (the interval's
+    centre) and the uncorrected estimate is a hollow marker.
+
     Parameters
     ----------
     results : sequence of FitResult
@@ -86,12 +89,17 @@ def gains_vs_speed(results, title=""):
             rs = sorted((r for r in rs if g in r.estimates), key=lambda r: r.problem.speed)
             if not rs:
                 continue
-            value = np.array([r.estimates[g] for r in rs])
+            speeds = [r.problem.speed for r in rs]
+            # The interval sits around the corrected estimate where the estimator has one; the
+            # uncorrected estimate is drawn hollow beside it.
+            centre = np.array([(r.estimate_corrected or r.estimates)[g] for r in rs])
             lo = np.array([r.interval_95.get(g, [np.nan, np.nan])[0] for r in rs])
             hi = np.array([r.interval_95.get(g, [np.nan, np.nan])[1] for r in rs])
-            ax.errorbar([r.problem.speed for r in rs], value,
-                        yerr=np.nan_to_num([value - lo, hi - value]), marker="o", capsize=3,
-                        label=cond)
+            bar = ax.errorbar(speeds, centre, yerr=np.clip(np.nan_to_num(
+                [centre - lo, hi - centre]), 0.0, None), marker="o", capsize=3, label=cond)
+            if any(r.estimate_corrected for r in rs):
+                ax.plot(speeds, [r.estimates[g] for r in rs], "o", mfc="none",
+                        color=bar[0].get_color(), label=f"{cond}, uncorrected")
         ax.set_title(g, fontsize=9)
         ax.set_xlabel("speed [m/s]", fontsize=8)
         ax.grid(alpha=0.3)
