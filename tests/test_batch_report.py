@@ -135,3 +135,21 @@ def test_recovery_cells_are_the_errors_against_the_truth():
         in lines
     assert ("| haptics on, with T_delta feedback | 2.8 | oe-nonparametric | -20.0 → -5.0 (1/1) "
             "| +2.5 → +0.5 (1/1) |") in lines
+
+
+def test_tables_keep_estimators_apart_and_show_the_corrected_estimate(tmp_path):
+    from bikeopt.batch.outputs import write_outputs
+
+    thesis_fit = fake("haptics-on", 2.8, {"K_phi": -250.0},
+                      interval_95={"K_phi": (-240.0, -220.0)},
+                      estimate_corrected={"K_phi": -230.0})
+    oe = fake("haptics-on", 2.8, {"K_phi": -226.0}, interval_95={"K_phi": (-236.0, -216.0)})
+    oe = oe.__class__(**{**oe.__dict__, "problem": oe.problem.with_estimator("oe-measured")})
+    paths = write_outputs([thesis_fit, oe], tmp_path, figures=False)
+    assert sorted(p.name for p in paths) == [
+        "table_vdrop__oe-measured.csv", "table_vdrop__oe-measured.md",
+        "table_vdrop__thesis.csv", "table_vdrop__thesis.md"]
+    thesis_md = (tmp_path / "table_vdrop__thesis.md").read_text()
+    assert "| 2.8 | K_phi | -250.00 | -230.00 | -240.00 | -220.00 | 123.00 |" in thesis_md
+    oe_md = (tmp_path / "table_vdrop__oe-measured.md").read_text()
+    assert "| 2.8 | K_phi | -226.00 | -236.00 | -216.00 | 123.00 |" in oe_md

@@ -11,17 +11,20 @@ from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
 
 
 def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Path]:
-    """Tables like Tables 3.2-3.4 / 4.1 per rider model, gains against speed, VAF box plots.
+    """Tables like Tables 3.2-3.4 / 4.1 per rider model and estimator, gains against speed,
+    VAF box plots.
 
     Parameters
     ----------
     results : sequence of FitResult
         Finished fits of one batch (any models, conditions and speeds).
     out : str or Path
-        Output folder: ``table_<model>.csv`` / ``.md`` and ``figures/`` go there.
+        Output folder: ``table_<model>.csv`` / ``.md`` (``table_<model>__<estimator>`` when
+        the fits have several estimators) and ``figures/`` go there.
     figures : bool
-        Also draw ``figures/gains_vs_speed_<model>.png`` (and ``vaf_boxplot.png`` for the
-        cocontraction model) from the fits with a converged start.
+        Also draw ``figures/gains_vs_speed_<model>[__<estimator>].png`` (and
+        ``vaf_boxplot[__<estimator>].png`` for the cocontraction model) from the fits with a
+        converged start.
     log : file
         Where a figure that cannot be drawn is reported.
 
@@ -31,17 +34,25 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
     """
     out = Path(out)
     paths = []
+    estimators = sorted({r.estimator for r in results})
     for model in sorted({r.problem.model for r in results}):
-        group = [r for r in results if r.problem.model == model]
-        paths += write_tables(group, out / f"table_{model.replace('-', '_')}")
-        group = [r for r in group if r.succeeded]  # a fit without estimates has nothing to plot
-        if figures and group:
-            paths += _figure(lambda g=group, m=model: gains_vs_speed(g, f"{m}: gains against "
-                                                                     "speed"),
-                             out / "figures" / f"gains_vs_speed_{model}.png", log)
-            if model == "cocontraction":
-                paths += _figure(lambda g=group: vaf_boxplot(g),
-                                 out / "figures" / "vaf_boxplot.png", log)
+        for est in estimators:
+            group = [r for r in results if r.problem.model == model and r.estimator == est]
+            if not group:
+                continue
+            # One table and figure per estimator; the name gains the estimator only when a
+            # batch has several.
+            suffix = f"__{est}" if len(estimators) > 1 else ""
+            name = model.replace("-", "_") + suffix
+            paths += write_tables(group, out / f"table_{name}")
+            group = [r for r in group if r.succeeded]  # no estimates, nothing to plot
+            if figures and group:
+                paths += _figure(lambda g=group, m=model: gains_vs_speed(
+                                     g, f"{m}: gains against speed"),
+                                 out / "figures" / f"gains_vs_speed_{name}.png", log)
+                if model == "cocontraction":
+                    paths += _figure(lambda g=group: vaf_boxplot(g),
+                                     out / "figures" / f"vaf_boxplot{suffix}.png", log)
     return paths
 
 

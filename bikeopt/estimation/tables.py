@@ -14,45 +14,59 @@ def _fmt(v, scale=1.0, digits=2):
     return f"{v * scale:.{digits}f}"
 
 
+def _rider(r) -> str:
+    """The fitted rider's name ('' for the median rider or in-memory runs)."""
+    rider = getattr(r.problem.data, "rider", "median")
+    return "" if rider == "median" else rider
+
+
 def gain_table(results) -> tuple[list[str], list[list[str]]]:
-    """Rows ``speed, gain`` (then VAFs); per condition its value, 95 % interval and CV (1e-4).
+    """Rows ``speed[, rider], gain`` (then VAFs); per condition its value, the bias-corrected
+    value where the estimator has one, the 95 % interval and the CV (1e-4).
 
     Parameters
     ----------
     results : sequence of FitResult
-        Fits of one model (several conditions and speeds).
+        Fits of one model and estimator (several conditions, speeds and riders).
     """
     by = defaultdict(dict)
     conditions, gains = [], []
     for r in results:
-        cond, speed = r.problem.condition or r.problem.name, r.problem.speed
-        by[speed][cond] = r
+        cond = r.problem.condition or r.problem.name
+        by[r.problem.speed, _rider(r)][cond] = r
         if cond not in conditions:
             conditions.append(cond)
         for g in list(r.estimates) + list(r.fixed):
             if g not in gains:
                 gains.append(g)
-    header = ["speed [m/s]", "row"]
+    riders = any(rider for _, rider in by)
+    corrected = any(r.estimate_corrected for r in results)
+    header = ["speed [m/s]"] + (["rider"] if riders else []) + ["row"]
     for c in conditions:
-        header += [f"{c} value", f"{c} 95 % lower", f"{c} 95 % upper", f"{c} CV (1e-4)"]
+        header += [f"{c} value"] + ([f"{c} corrected"] if corrected else []) + [
+            f"{c} 95 % lower", f"{c} 95 % upper", f"{c} CV (1e-4)"]
+    width = 5 if corrected else 4
     rows = []
-    for speed in sorted(by):
+    for speed, rider in sorted(by):
+        lead = [f"{speed:g}"] + ([rider] if riders else [])
         for g in gains:
-            row = [f"{speed:g}", g]
+            row = list(lead) + [g]
             for c in conditions:
-                r = by[speed].get(c)
+                r = by[speed, rider].get(c)
                 if r is None or g not in r.estimates:
-                    row += ["-", "-", "-", "-"]
-                else:
-                    lo, hi = r.interval_95.get(g, (None, None))
-                    row += [_fmt(r.estimates[g]), _fmt(lo), _fmt(hi),
-                            _fmt(r.cv_thesis.get(g), 1e4)]
+                    row += ["-"] * width
+                    continue
+                lo, hi = r.interval_95.get(g, (None, None))
+                row.append(_fmt(r.estimates[g]))
+                if corrected:
+                    row.append(_fmt((r.estimate_corrected or {}).get(g)))
+                row += [_fmt(lo), _fmt(hi), _fmt(r.cv_thesis.get(g), 1e4)]
             rows.append(row)
         for ch in ("phi", "delta", "psi"):
-            row = [f"{speed:g}", f"VAF_{ch} [%]"]
+            row = list(lead) + [f"VAF_{ch} [%]"]
             for c in conditions:
-                r = by[speed].get(c)
-                row += [_fmt(r.vaf.get(ch)) if r else "-", "", "", ""]
+                r = by[speed, rider].get(c)
+                row += [_fmt(r.vaf.get(ch)) if r else "-"] + [""] * (width - 1)
             rows.append(row)
     return header, rows
 
