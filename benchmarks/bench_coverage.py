@@ -92,7 +92,8 @@ def realization(case: str, seed: int, difficulty: str, bounds: str, starts: int)
                          "at_bound": list(r.at_bound), "seconds": time.perf_counter() - t0,
                          "interval_seconds": r.diagnostics["interval_seconds"],
                          "multistart_seconds": r.diagnostics["multistart_seconds"],
-                         "converged": r.n_converged})
+                         "converged": r.n_converged,
+                         "correction": r.diagnostics.get("bias_correction", {}).get("applied")})
         # The realization's FIR results are a cache product of a dataset that dies with this
         # folder; drop them so the cache does not grow by one product per realization.
         shutil.rmtree(base.data.prepare().fir, ignore_errors=True)

@@ -75,11 +75,11 @@ def test_our_numbers_sit_beside_the_thesis_cell_of_the_same_condition_and_speed(
     lines = lateral_section(part, thesis.TABLE_3_4, [(None, result)], [None])
     start = lines.index("### haptics on, without T_delta feedback")
     block = lines[start:lines.index("### haptics off, with T_delta feedback")]
-    assert "| 3.6 | K_phidot | -22.08 | -1.50 | [-2.00, -1.00] | 33.58 | 123.00 |" in block
-    assert "| 3.6 | K_Tdelta | - | - |  | - | - |" in block
-    assert "| 3.6 | VAF_delta [%] | 79.27 | 97.00 |  |  |  |" in block
+    assert "| 3.6 | K_phidot | -22.08 | -1.50 |  | [-2.00, -1.00] | 33.58 | 123.00 |" in block
+    assert "| 3.6 | K_Tdelta | - | - |  |  | - | - |" in block
+    assert "| 3.6 | VAF_delta [%] | 79.27 | 97.00 |  |  |  |  |" in block
     other = lines[:start]  # the haptics-on block has no fit at 3.6
-    assert "| 3.6 | K_phidot | -94.83 | - |  | - | 125.80 | - |" in other
+    assert "| 3.6 | K_phidot | -94.83 | - |  |  | - | 125.80 | - |" in other
 
 
 def test_the_estimate_uses_the_stored_fits_times():

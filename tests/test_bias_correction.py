@@ -54,3 +54,18 @@ def test_corrected_estimate_lands_on_the_generating_gains(tmp_path, speed, seed,
     for gain, (lo, hi) in result.interval_95.items():
         assert lo <= result.estimate_corrected[gain] <= hi, gain
         assert lo <= truth[gain] <= hi, gain
+
+
+def test_a_correction_that_finds_no_gains_is_not_applied(tmp_path):
+    """A structure that cannot reproduce its own estimate: VDROP without steer-rate feedback
+    (Table D.1) on a rider who has it. The iteration finds no gains whose replay maps onto the
+    estimate, so the fit keeps its uncorrected estimate and intervals and says so."""
+    folder, _ = noise_free_rider(tmp_path / "data", 2.8, 2)
+    problem = lateral_problem(vdrop().fix(K_deltadot=0.0), "haptics-on", 2.8,
+                              data=NonparametricOutputs(dataset=str(folder), rider="rider01"))
+    result = fit(problem, FitSettings(starts=8, seed=0))
+    record = result.diagnostics["bias_correction"]
+    assert not record["converged"] and not record["applied"]
+    assert result.estimate_corrected is None
+    assert result.interval_method == "parametric"
+    assert result.interval_95 == result.uncertainty["parametric"]["interval"]

@@ -70,7 +70,7 @@ class BiasCorrection:
                 "estimate": dict(zip(self.names, map(float, self.estimate), strict=True)),
                 "bias": dict(zip(self.names, map(float, self.bias), strict=True)),
                 "iterations": self.iterations, "converged": self.converged,
-                "failures": list(self.failures)}
+                "applied": self.converged, "failures": list(self.failures)}
 
 
 def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradient=None,

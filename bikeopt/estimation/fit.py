@@ -126,9 +126,15 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     if replay is not None:
         fix = correct(replay, theta, lower, upper, bound, hessian=H,
                       gradient=cost.gradient(theta), cov_free=chosen.cov_free)
-        chosen = intervals.corrected(chosen, fix, lower, upper)
-        methods[f"{settings.interval}-corrected"] = chosen
         diagnostics["bias_correction"] = fix.to_dict()
+        if fix.converged:
+            chosen = intervals.corrected(chosen, fix, lower, upper)
+            methods[f"{settings.interval}-corrected"] = chosen
+        else:
+            # No gains whose replay the estimator maps onto the estimate: the model cannot
+            # reproduce its own estimate (a misspecified structure, or noise the replays lack).
+            # The uncorrected intervals stand; the record says so ("applied": false).
+            fix = None
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
     vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}

@@ -93,7 +93,7 @@ def d1_section(part, rows, truths) -> list[str]:
 
 
 def _gain_rows(published: dict, ours: dict, with_truth: bool) -> list[str]:
-    head = ["v [m/s]", "", "thesis", "ours", "our 95 % interval"] + (
+    head = ["v [m/s]", "", "thesis", "ours", "ours corrected", "our 95 % interval"] + (
         ["truth"] if with_truth else [])
     head += ["thesis CV (1e-4)", "our CV (1e-4)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -102,7 +102,9 @@ def _gain_rows(published: dict, ours: dict, with_truth: bool) -> list[str]:
         r, truth = ours.get(speed, (None, None))
         for g in thesis.LATERAL_GAINS:
             mine = None if r is None else (r.estimates.get(g, r.fixed.get(g)))
-            cells = [f"{speed:g}", g, fmt(pub["value"][g]), fmt(mine), _interval(r, g)]
+            fixed = None if r is None else (r.estimate_corrected or {}).get(g)
+            cells = [f"{speed:g}", g, fmt(pub["value"][g]), fmt(mine),
+                     "" if fixed is None else fmt(fixed), _interval(r, g)]
             if with_truth:
                 cells.append(fmt(None if truth is None else truth.get(g)))
             cells += [fmt(pub["cv"][g]), fmt(None if r is None else r.cv_thesis.get(g), 1e4)]
