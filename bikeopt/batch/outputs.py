@@ -11,8 +11,7 @@ from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
 
 
 def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Path]:
-    """Tables like Tables 3.2-3.4 / 4.1 per rider model and estimator, gains against speed,
-    VAF box plots.
+    """Tables like Tables 3.2-3.4 / 4.1, gains against speed, VAF box plots, per estimator.
 
     Parameters
     ----------

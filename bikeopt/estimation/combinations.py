@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.result import clean
 from bikeopt.estimation.robust import normal_critical_value
 
 
@@ -65,28 +66,6 @@ class Combination:
                        "value": self.value, "std": self.std, "interval": [self.lower,
                                                                           self.upper],
                        "relative_std": self.relative_std, "scaled_std": self.scaled_std})
-
-
-def clean(obj):
-    """JSON-safe copy: NaN and infinities as None, NumPy scalars as Python numbers.
-
-    Parameters
-    ----------
-    obj : object
-
-    Returns
-    -------
-    object
-    """
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [clean(v) for v in obj]
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 ESTIMABLE_RTOL = 1e-8

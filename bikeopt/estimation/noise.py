@@ -28,16 +28,19 @@ SENSED = ("phidot", "deltadot", "phi", "delta", "psi", "T_delta")
 
 @dataclass(frozen=True)
 class NoiseModel:
-    """Noise levels of a fit's data.
+    """Noise levels of a fit's data: the remnant, and white sensor noise at a sample rate.
+
+    :func:`estimate_noise` gives them at the recording rate (for the bootstrap's records),
+    :func:`bikeopt.estimation.parametric.estimate` at the fit's rate (for the covariance).
 
     Attributes
     ----------
     remnant_std : float
         White remnant on the neural command per 5 ms step [N m].
     sensor_std : dict
-        Channel -> white sensor noise at the recording rate [channel units].
+        Channel -> white sensor noise at :attr:`sample_rate` [channel units].
     sample_rate : float
-        Recording rate [Hz].
+        Rate of the samples the sensor noise is white at [Hz].
     """
 
     remnant_std: float

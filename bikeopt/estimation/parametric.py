@@ -26,34 +26,17 @@ noise over a slow remnant response), its plug-in bandwidth is far too short (doc
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import signal
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.noise import NoiseModel
 
 BAND = (0.3, 0.7)
 """Band of the sensor-noise level, as fractions of the Nyquist frequency."""
 
 REMNANT_SEED = 12345
 """Seed of the unit remnant that measures each channel's response variance."""
-
-
-@dataclass(frozen=True)
-class FitNoise:
-    """Noise levels at the fit's rate.
-
-    Attributes
-    ----------
-    remnant_std : float
-        White remnant on the neural command per 5 ms step [N m].
-    sensor_std : dict
-        Fitted channel -> white noise level at the fit's rate [channel units].
-    """
-
-    remnant_std: float
-    sensor_std: dict
 
 
 def _sensor_level(r: np.ndarray, rate: float) -> float:
@@ -63,7 +46,7 @@ def _sensor_level(r: np.ndarray, rate: float) -> float:
     return float(np.mean(psd[band]) * rate / 2.0)
 
 
-def estimate(cost, theta, meat=None) -> FitNoise:
+def estimate(cost, theta, meat=None) -> NoiseModel:
     """Noise levels of the targets at the estimate (module docstring).
 
     Parameters
@@ -77,7 +60,7 @@ def estimate(cost, theta, meat=None) -> FitNoise:
 
     Returns
     -------
-    FitNoise
+    NoiseModel
     """
     source = meat or cost
     rate = 1.0 / cost.loop.dt
@@ -101,18 +84,18 @@ def estimate(cost, theta, meat=None) -> FitNoise:
     if not ratios:
         raise BikeoptInputError("channels", channels, "fitted channels that respond to the "
                                 "remnant")
-    return FitNoise(remnant_std=float(np.sqrt(np.mean(ratios))),
+    return NoiseModel(remnant_std=float(np.sqrt(np.mean(ratios))), sample_rate=rate,
                     sensor_std={c: float(np.sqrt(np.mean(v))) for c, v in levels.items()})
 
 
-def score_covariance(cost, theta, noise: FitNoise) -> np.ndarray:
+def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
     """``Var(sum_t g_t)`` under the noise model (module docstring).
 
     Parameters
     ----------
     cost : GrayBoxCost
     theta : array_like, shape (p,)
-    noise : FitNoise
+    noise : NoiseModel
 
     Returns
     -------
@@ -161,7 +144,7 @@ def covariance(cost, theta, hessian, at_bound=None, meat=None):
         Gains at a bound left out.
     cov_free : ndarray, shape (p, p)
         Every gain free (the local curvature's variance of a gain at its bound).
-    noise : FitNoise
+    noise : NoiseModel
     """
     noise = estimate(cost, theta, meat)
     S = score_covariance(cost, theta, noise)

@@ -28,7 +28,9 @@ def versions() -> dict:
 
 
 def clean(obj):
-    """JSON-safe copy of ``obj``: NaN and infinities become None, tuples lists.
+    """JSON-safe copy of ``obj``: NaN and infinities as None, tuples as lists, NumPy scalars.
+
+    NumPy scalars become Python numbers.
 
     Parameters
     ----------
@@ -38,12 +40,14 @@ def clean(obj):
     -------
     object
     """
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
+    if isinstance(obj, (float, numpy.floating)):
+        return float(obj) if math.isfinite(obj) else None
     if isinstance(obj, dict):
         return {k: clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [clean(v) for v in obj]
+    if isinstance(obj, numpy.integer):
+        return int(obj)
     return obj
 
 

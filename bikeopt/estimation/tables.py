@@ -21,8 +21,10 @@ def _rider(r) -> str:
 
 
 def gain_table(results) -> tuple[list[str], list[list[str]]]:
-    """Rows ``speed[, rider], gain`` (then VAFs); per condition its value, the bias-corrected
-    value where the estimator has one, the 95 % interval and the CV (1e-4).
+    """Rows ``speed[, rider], gain`` (then VAFs), columns per condition.
+
+    Per condition: the value, the bias-corrected value where the estimator has one, the 95 %
+    interval and the CV (1e-4).
 
     Parameters
     ----------
