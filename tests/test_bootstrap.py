@@ -46,6 +46,15 @@ def test_the_noise_estimate_recovers_the_generators_levels(fitted):
     for channel, std in dict(settings.sensor_std).items():
         if channel in noise.sensor_std:
             assert noise.sensor_std[channel] == pytest.approx(std, rel=0.05), channel
+    # The perturbation's own noise, under its pulses (robust to their edges).
+    assert noise.input_std == pytest.approx(dict(settings.sensor_std)["w"], rel=0.05)
+    # At the fit's rate the step means carry 1/5 of its variance (5 samples per 5 ms step).
+    from bikeopt.estimation import parametric
+
+    level = parametric.estimate(cost, theta)
+    assert level.input_std == pytest.approx(dict(settings.sensor_std)["w"] / np.sqrt(5),
+                                            rel=0.05)
+    assert level.remnant_std == pytest.approx(settings.remnant_std, rel=0.15)
 
 
 def test_same_seed_same_replicates_whatever_the_split(fitted, tmp_path):

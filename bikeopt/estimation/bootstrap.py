@@ -73,7 +73,8 @@ def replicates(spec: BootstrapSpec, indices) -> list[dict]:
     rows = []
     for b in indices:
         rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(int(b),)))
-        records = replay.records(theta, spec.noise.remnant_std, spec.noise.sensor_std, rng)
+        records = replay.records(theta, spec.noise.remnant_std,
+                                 {**spec.noise.sensor_std, "w": spec.noise.input_std}, rng)
         rec = replay.refit(records, theta, dict(spec.ipopt) or None)
         rows.append({"index": int(b), "x": list(rec.x), "cost": rec.cost,
                      "status": rec.status, "reason": rec.reason})

@@ -9,14 +9,18 @@ perturbation, :class:`bikeopt.estimation.replay.Replay`):
 - ``sigma_c``: from first differences of the residual, ``var(diff r_c) / 2``: white noise
   doubles its variance in a difference, while the closed loop's smooth response changes by
   almost nothing in one recorded sample;
-- ``sigma_r``: the residual's remaining variance ``var(r_c) - sigma_c^2`` over the variance of
-  the channel's response to a unit white remnant (simulated through the fitted loop), pooled
-  over the fitted channels.
+- ``sigma_w``: the recorded perturbation's own white noise, from the median absolute deviation
+  of its first differences (:func:`input_noise_std`; the pulses' edges are outliers to it). The
+  model is driven by the record, so this noise reaches every residual through the loop;
+- ``sigma_r``: the residual's remaining variance ``var(r_c) - sigma_c^2`` minus the variance of
+  the loop's response to ``sigma_w``, over the variance of the channel's response to a unit
+  white remnant (simulated through the fitted loop), pooled over the fitted channels and runs
+  as a ratio of sums.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -41,16 +45,44 @@ class NoiseModel:
         Channel -> white sensor noise at :attr:`sample_rate` [channel units].
     sample_rate : float
         Rate of the samples the sensor noise is white at [Hz].
+    input_std : float
+        White noise of the recorded perturbation ``w`` at :attr:`sample_rate` [N or N m]: the
+        model is driven by the record, so this noise passes through the loop (errors in
+        variables).
     """
 
     remnant_std: float
     sensor_std: dict
     sample_rate: float
+    input_std: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready fields."""
         return {"remnant_std": self.remnant_std, "sensor_std": dict(self.sensor_std),
-                "sample_rate": self.sample_rate}
+                "sample_rate": self.sample_rate, "input_std": self.input_std}
+
+
+def input_noise_std(w) -> float:
+    """White noise level of a recorded perturbation, robust to its pulses.
+
+    The perturbation is a few pulses on a quiet background, so the first differences are the
+    noise's (variance ``2 sigma^2``) except at the pulses' edges; their median absolute
+    deviation ignores those.
+
+    Parameters
+    ----------
+    w : array_like, shape (N,)
+        The record [N or N m].
+
+    Returns
+    -------
+    float
+        ``sigma`` at the record's rate.
+    """
+    d = np.diff(np.asarray(w, dtype=float))
+    if d.size < 2:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
 
 
 def estimate_noise(replay, theta, products) -> NoiseModel:
@@ -72,8 +104,14 @@ def estimate_noise(replay, theta, products) -> NoiseModel:
     clean = replay.records(theta)
     rng = np.random.default_rng(0)
     unit = replay.records(theta, remnant_std=1.0, rng=rng)
-    sensor, ratios, weights = {}, [], []
-    for run_id, sim, shaken in zip(replay.run_ids, clean, unit, strict=True):
+    sigma_w = float(np.sqrt(np.mean([input_noise_std(w) ** 2 for w in replay.w])))
+    # The loop's response to the perturbation's own noise is in every residual: simulated once
+    # from that noise alone, it is taken out before the remnant is measured.
+    noise_only = replace(replay, w=tuple(sigma_w * rng.standard_normal(w.size)
+                                         for w in replay.w))
+    from_input = noise_only.records(theta)
+    sensor, rest, response = {}, 0.0, 0.0
+    for run_id, sim, shaken, fed in zip(replay.run_ids, clean, unit, from_input, strict=True):
         run = recorded_run(products, run_id)
         n = sim["w"].size
         for c in SENSED:
@@ -81,13 +119,13 @@ def estimate_noise(replay, theta, products) -> NoiseModel:
             s2 = 0.5 * float(np.var(np.diff(r)))
             sensor.setdefault(c, []).append(s2)
             if c in replay.channels:
-                response = float(np.var(shaken[c] - sim[c]))
-                if response > 0:
-                    ratios.append(max(float(np.var(r)) - s2, 0.0) / response)
-                    weights.append(1.0)
-    if not ratios:
+                # A ratio of sums over channels and runs: a channel the remnant hardly moves
+                # (heading under sensor noise) weighs little.
+                rest += n * max(float(np.var(r)) - s2 - float(np.var(fed[c][:n])), 0.0)
+                response += n * float(np.var(shaken[c] - sim[c]))
+    if response <= 0:
         raise BikeoptInputError("channels", replay.channels, "fitted channels that respond to "
                                 "the remnant", replay.problem.name)
-    return NoiseModel(remnant_std=float(np.sqrt(np.average(ratios, weights=weights))),
+    return NoiseModel(remnant_std=float(np.sqrt(rest / response)),
                       sensor_std={c: float(np.sqrt(np.mean(v))) for c, v in sensor.items()},
-                      sample_rate=replay.rate)
+                      sample_rate=replay.rate, input_std=sigma_w)

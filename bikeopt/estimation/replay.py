@@ -114,7 +114,8 @@ class Replay:
         remnant_std : float
             White remnant on the neural command per 5 ms step [N m].
         sensor_std : dict, optional
-            Channel -> standard deviation of white noise added at the recording rate.
+            Channel -> standard deviation of white noise added at the recording rate (``w``:
+            to the perturbation's record, not to the input that drove the loop).
         rng : numpy.random.Generator, optional
             Needed when there is noise.
 
@@ -135,8 +136,10 @@ class Replay:
             n = min(w_record.size, columns["w"].size)
             columns = {k: v[:n] for k, v in columns.items()}
             columns["w"] = w_record[:n]
+            # Noise on "w" goes on its record only: the loop was driven by the recorded input,
+            # so the pipeline sees an input with noise on it, as on real data.
             for name, std in (sensor_std or {}).items():
-                if std and name != "w":
+                if std:
                     columns[name] = columns[name] + std * rng.standard_normal(n)
             out.append(columns)
         return out
@@ -244,10 +247,13 @@ class Replay:
                 return None, cost
             delta = np.zeros(x.size)
             delta[free] = -np.linalg.solve(H, g)
+            if np.max(np.abs(delta) / np.maximum(np.abs(x), 1.0)) < rtol:
+                break  # at the minimum already: a step this small cannot lower the cost
             for _ in range(20):
                 trial = np.clip(x + delta, lower, upper)
                 new = cost.value(trial)
-                if np.isfinite(new) and new <= value:
+                # Rounding of a cost near its minimum is forgiven (1e-12 relative).
+                if np.isfinite(new) and new <= value * (1.0 + 1e-12):
                     break
                 delta /= 2.0
             else:
