@@ -189,3 +189,28 @@ def test_a_damaged_compiled_map_is_rebuilt_not_loaded(tmp_path, damage):
     assert "does not verify" in again.stderr and "rebuilding it" in again.stderr
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
     assert all(lib.stat().st_size > 5000 for lib in cache.rglob("*.so"))
+
+
+def test_an_output_folder_may_end_with_a_slash(tmp_path):
+    result = bikeopt(["data", "synth", "--kind", "lateral", "--riders", "1", "--duration", "12",
+                      "--out", "data/"], tmp_path, tmp_path / "cache")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "data" / "manifest.json").is_file()
+
+
+def test_unpublished_speeds_and_tables_are_named_errors_and_problems_still_build():
+    from bikeopt.errors import BikeoptInputError
+    from bikeopt.model.riders import vdrop
+    from bikeopt.thesis.conditions import lateral_problem
+    from bikeopt.thesis.published import lateral_gains
+
+    with pytest.raises(BikeoptInputError, match=r"speed = 3.0; expected a speed of the table"):
+        lateral_gains("3.4", "haptics-on", 3.0)
+    with pytest.raises(BikeoptInputError, match="table = '3.9'"):
+        lateral_gains("3.9", "haptics-on", 2.8)
+    with pytest.raises(BikeoptInputError, match="condition = 'haptics-off'; expected haptics-on"):
+        lateral_gains("D.1", "haptics-off", 2.8)
+    # A thesis problem at a speed the table does not print has nothing to compare with.
+    assert lateral_problem(vdrop(), "haptics-on", 3.0, table="3.4").published == ()
+    assert dict(lateral_problem(vdrop(), "haptics-on", 2.8, table="3.4").published) == (
+        lateral_gains("3.4", "haptics-on", 2.8))

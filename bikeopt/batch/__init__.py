@@ -1,7 +1,7 @@
-"""Batches of gray-box fits: task grids, executors, resumable persistence, reproduction report.
+"""Batches of gray-box fits: task grids, executors, resumable persistence, outputs.
 
 >>> from bikeopt.batch import ExecutorSpec, expand, run_batch
->>> from bikeopt.estimation.problem import load_problem_file
+>>> from bikeopt.estimation import load_problem_file
 >>> tasks = expand(load_problem_file("problems/vdrop_lateral.py"))        # doctest: +SKIP
 >>> summary = run_batch(tasks, "results/runs/vdrop_lateral", ExecutorSpec(workers=2),
 ...                     resume=True)                                      # doctest: +SKIP

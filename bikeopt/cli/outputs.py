@@ -180,7 +180,9 @@ def folder_output(text: str, force: bool, field: str = "--out", files=(),
         Glob patterns (relative, ``figures/rider-irfs-*.png``) of names only known once the work
         is done: an existing match counts as taken.
     """
-    path = _name_check(text, field)
+    # A folder may be written with a trailing slash (``--out results/fir/``).
+    stripped = text.rstrip("/" + os.sep) if len(text) > 1 else text
+    path = _name_check(stripped or text, field)
     kind = path_kind(path)
     if kind == "a symbolic link":
         raise BikeoptInputError(field, text, "a folder that is not a symbolic link (bikeopt "

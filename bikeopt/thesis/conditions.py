@@ -19,7 +19,12 @@ from bikeopt.estimation.experiment import NonparametricOutputs
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.model import bicycle
 from bikeopt.model.ridermodel import RiderModel
-from bikeopt.thesis.published import MODEL_CONDITIONS, lateral_gains, table_4_1
+from bikeopt.thesis.published import (
+    MODEL_CONDITIONS,
+    lateral_gains,
+    published_speeds,
+    table_4_1,
+)
 
 DESCRIPTIONS = {
     "haptics-on": "haptics on, with T_delta feedback",
@@ -117,7 +122,10 @@ def lateral_problem(model: RiderModel, condition: str, speed: float, table: str 
     -------
     IdentificationProblem
     """
-    published = lateral_gains(table, condition, speed) if table else {}
+    # The published values are for comparison: at a speed the table does not print (a new
+    # experiment at 3 m/s) the problem simply has none.
+    published = (lateral_gains(table, condition, speed)
+                 if table and speed in published_speeds(table, condition) else {})
     fields = dict(name=f"{model.kind}/{condition}/{speed:g}", plant=plant(condition),
                   speed=speed, rider=rider(model, condition), cost=LATERAL_COST, data=data,
                   condition=condition, published=tuple(published.items()),

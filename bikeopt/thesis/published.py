@@ -27,6 +27,8 @@ are, in order, ``K_phidot, K_deltadot, K_phi, K_delta, K_Tdelta, K_int_deltadot,
 
 from __future__ import annotations
 
+from bikeopt.errors import BikeoptInputError
+
 LATERAL_GAINS = ("K_phidot", "K_deltadot", "K_phi", "K_delta", "K_psi", "K_Tdelta")
 MODEL_CONDITIONS = ("haptics-on", "no-torque-feedback", "haptics-off")
 """The model conditions of chapter 3, in the column order of Tables 3.2-3.4."""
@@ -283,6 +285,24 @@ TABLE_MODELS = {"3.2": "zero-delay", "3.3": "variable-delay", "3.4": "vdrop"}
 """The rider model of each chapter-3 gain table."""
 
 
+def published_speeds(table: str, condition: str = "haptics-on") -> tuple:
+    """Speeds [m/s] at which a chapter-3 table prints gains for a condition (none if unknown).
+
+    Parameters
+    ----------
+    table : str
+        ``3.2``, ``3.3``, ``3.4`` or ``D.1``.
+    condition : str
+
+    Returns
+    -------
+    tuple of float
+    """
+    if table == "D.1":
+        return tuple(sorted(TABLE_D_1)) if condition == "haptics-on" else ()
+    return tuple(sorted(LATERAL_TABLES.get(table, {}).get(condition, {})))
+
+
 def lateral_gains(table: str, condition: str, speed: float) -> dict:
     """Published gains of a chapter-3 table (``3.2``, ``3.3``, ``3.4`` or ``D.1``).
 
@@ -298,13 +318,29 @@ def lateral_gains(table: str, condition: str, speed: float) -> dict:
     -------
     dict
         Gain name -> value, in :data:`LATERAL_GAINS` order; gains printed as "-" left out.
+
+    Raises
+    ------
+    BikeoptInputError
+        For a table, condition or speed the thesis does not print.
     """
+    where = f"thesis Table {table}"
     if table == "D.1":
         if condition != "haptics-on":
-            raise KeyError(f"Table D.1 has only the haptics-on condition, not {condition!r}")
-        values = TABLE_D_1[speed]["value"]
+            raise BikeoptInputError("condition", condition, "haptics-on (Table D.1 has only "
+                                    "that condition)", where)
+        speeds = TABLE_D_1
+    elif table in LATERAL_TABLES:
+        if condition not in LATERAL_TABLES[table]:
+            raise BikeoptInputError("condition", condition,
+                                    f"one of {sorted(LATERAL_TABLES[table])}", where)
+        speeds = LATERAL_TABLES[table][condition]
     else:
-        values = LATERAL_TABLES[table][condition][speed]["value"]
+        raise BikeoptInputError("table", table, f"one of {sorted(LATERAL_TABLES)} or 'D.1'")
+    if speed not in speeds:
+        raise BikeoptInputError("speed", speed, f"a speed of the table: {sorted(speeds)} m/s",
+                                where)
+    values = speeds[speed]["value"]
     return {g: values[g] for g in LATERAL_GAINS if values.get(g) is not None}
 
 
