@@ -5,8 +5,9 @@ made it and every method's standard deviations, correlations and details. Method
 
 ``parametric`` (the default)
     The estimate's covariance under bikeopt's noise model of a rider, a white remnant on the
-    neural command and white sensor noise, with their levels estimated from the residuals
-    (:mod:`bikeopt.estimation.parametric`): exact for the linear loop, no simulation, 1.96.
+    neural command, white sensor noise and white noise on the recorded perturbation, with their
+    levels estimated from the data (:mod:`bikeopt.estimation.parametric`): exact for the linear
+    loop, no simulation, 1.96.
 ``sandwich``
     The HAC sandwich ``H^-1 (Omega / N) H^-1`` from the long-run covariance of the per-sample
     scores (quadratic-spectral kernel, Andrews' plug-in bandwidth,
@@ -167,6 +168,7 @@ def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=
     cov, cov_free, noise = parametric.covariance(cost, theta, hessian, at_bound, meat)
     out = _wald(list(cost.free), theta, cov, normal_critical_value(level), "parametric", level,
                 {"remnant_std": noise.remnant_std, "sensor_std": noise.sensor_std,
+                 "input_std": noise.input_std,
                  "noise from": "measured residuals" if meat else "fit residuals"})
     out = replace(out, cov_free=cov_free)
     return _bounded(out, cost, theta, hessian, lower, upper, at_bound, cov_free, profile)
