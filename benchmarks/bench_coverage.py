@@ -109,8 +109,11 @@ def table(rows: list, out=sys.stdout) -> list:
     for (case, est), rs in sorted(groups.items()):
         n = len(rs)
         methods = ["default"] + [m for m in METHODS if m in rs[0]["methods"]]
-        print(f"\n{case}, {est} estimator, {n} realizations (default: {rs[0]['default']})",
-              file=out)
+        applied = [r["correction"] for r in rs if r.get("correction") is not None]
+        note = (f"; bias correction applied in {sum(applied)} of {len(applied)}" if applied
+                else "")
+        print(f"\n{case}, {est} estimator, {n} realizations (default: {rs[0]['default']}"
+              f"{note})", file=out)
         print(f"  {'gain':<14}{'method':<12}{'bias %':>8}{'bias/sd':>9}{'spread/sd':>10}"
               f"{'covered':>9}{'width/(3.92 spread)':>21}", file=out)
         for g in rs[0]["truth"]:

@@ -74,7 +74,7 @@ class BiasCorrection:
 
 
 def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradient=None,
-            cov_free=None, iterations: int = 8, rtol: float = 1e-4) -> BiasCorrection:
+            cov_free=None, iterations: int = 12, rtol: float = 1e-4) -> BiasCorrection:
     """Correct ``theta_hat`` for the bias of the estimator ``replay`` replays.
 
     The statistic matched is ``s = (theta_F, lambda_B)``: the free gains' estimates and, for the
@@ -82,7 +82,7 @@ def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradie
     A gain at its bound carries no estimate, but its gradient moves smoothly with the gains
     that made the data, so the corrected gain can leave the bound (where a bound hid the bias).
     The iteration is ``theta_{k+1} = theta_k + D^-1 (s_hat - s(theta_k))`` with ``D = ds/dtheta``
-    at the first replay (a chord method; ``D`` is close to the identity for the free gains).
+    from the implicit function theorem at every iterate; a step into an unstable loop is halved.
 
     Parameters
     ----------
@@ -123,29 +123,46 @@ def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradie
 
     def statistic(theta):
         """``(s(theta), replayed cost, image)``: the replay's estimate with its bound gains'
-        gradient in their place."""
-        x, cost = replay.newton(replay.records(theta), theta_hat, bound, bounded=False)
+        gradient in their place; Nones (and the reason in ``failures``) when it fails."""
+        at = np.round(theta, 6).tolist()
+        try:
+            # An unstable trial loop overflows; that is reported below, not warned about.
+            with np.errstate(all="ignore"):
+                records = replay.records(theta)
+                if not all(np.all(np.isfinite(v)) for rec in records for v in rec.values()):
+                    failures.append(f"the loop diverges at {at}")
+                    return None, None, None
+                x, cost = replay.newton(records, theta_hat, bound, bounded=False)
+        except (BikeoptInputError, np.linalg.LinAlgError, FloatingPointError) as exc:
+            failures.append(f"replay at {at}: {type(exc).__name__}: {exc}")
+            return None, None, None
         if x is None:
-            failures.append(f"replay at {np.round(theta, 6).tolist()} did not converge")
+            failures.append(f"replay at {at} did not converge")
             return None, cost, None
         return np.where(matched, cost.gradient(x), x), cost, x
 
     s_hat = np.where(matched, gradient if gradient is not None else 0.0, theta_hat)
     scale = np.maximum(np.abs(theta_hat), 1.0)
     theta, history, converged = theta_hat.copy(), [tuple(theta_hat)], False
-    s, cost, image, step = None, None, None, None
-    for _ in range(iterations):
-        s, cost, image = statistic(theta)
-        if s is None:
+    s, cost, image = statistic(theta)
+    for _ in range(iterations if s is not None else 0):
+        # Newton's D at every iterate (a chord on the first one converged only linearly where
+        # the effort bias changes with the gains; Broyden's secant updates were thrown off by
+        # small steps). D leaves out the FIR step's own part, so steering fits, where that part
+        # is large, converge linearly (about 10 steps).
+        D = _jacobian(cost, image, theta, bound)
+        delta = _step_matrix(D, matched, kept) @ (s_hat - s)
+        for _ in range(6):
+            new = np.where(kept, theta_hat, np.clip(theta + delta, lower, upper))
+            trial = statistic(new)
+            if trial[0] is not None:
+                break
+            delta = delta / 2.0  # a step into an unstable loop is shortened
+        else:
             break
-        # The chord's D from the first replay, renewed once when the step has moved far from
-        # where it was taken (several gains at bounds converge slowly on the first one).
-        if step is None or len(history) == 3:
-            step = _step_matrix(_jacobian(cost, image, theta, bound), matched, kept)
-        new = np.where(kept, theta_hat, np.clip(theta + step @ (s_hat - s), lower, upper))
-        history.append(tuple(new))
         moved = np.max(np.abs(new - theta) / scale)
-        theta = new
+        theta, (s, cost, image) = new, trial
+        history.append(tuple(theta))
         if moved < rtol:
             converged = True
             break
