@@ -252,3 +252,30 @@ def test_adjoint_gradient_matches_finite_differences(case):
     np.testing.assert_allclose(grad, forward, rtol=1e-10, atol=1e-12 * np.abs(forward).max())
     fd = np.array([_central_difference(cost, K, i) for i in range(K.size)])
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("n_steps", [250, 100, 37])
+def test_virtual_machine_run_equals_the_compiled_one_to_the_last_state(n_steps):
+    """Without a compiler the loop runs in CasADi's virtual machine in blocks of 100 steps; a
+    run whose length is not a multiple of 100 must end in the same state (a zero-padded last
+    block ran the state past the run's end)."""
+    from bikeopt.loop.derivatives import runner
+
+    plant, model, gains = CASES["vdrop-off"]
+    loop = ClosedLoop(plant, 3.6, model)
+    rng = np.random.default_rng(3)
+    U = loop.inputs(rng.normal(0, 50, n_steps), rng.normal(0, 1, n_steps))
+    K = loop.rider.gain_vector(gains)
+    run = runner(loop.layout, 0)
+    z0 = rng.normal(0, 1e-3, run.nz)
+    z_vm, out_vm = run._run_vm(z0, U, K, loop.P)
+    if run.is_compiled:
+        z_c, out_c = run(z0, U, K, loop.P)
+    else:  # the same steps one at a time
+        z_c, outs = z0, []
+        for u in U:
+            z_c, o = run.step(z_c, u, K, loop.P)
+            z_c, outs = np.asarray(z_c).ravel(), outs + [np.asarray(o).ravel()]
+        out_c = np.array(outs)
+    np.testing.assert_allclose(out_vm, out_c, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(z_vm, z_c, rtol=1e-12, atol=1e-12)

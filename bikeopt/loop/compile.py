@@ -183,25 +183,28 @@ class LoopRunner:
             return zf, out
         return self._run_vm(z0, U, K, P)
 
+    def _block(self, size: int):
+        """``(z, U_block, K, P) -> (z_next, out)`` over ``size`` steps in the virtual machine."""
+        if size not in self._vm:
+            # mapaccum broadcasts K and P to every step; blocks keep that copy small.
+            acc = self.step.mapaccum("acc", size)
+            z, u = ca.MX.sym("z", self.nz), ca.MX.sym("u", self.nu, size)
+            k, p = ca.MX.sym("K", self.step.size1_in(2)), ca.MX.sym("P", self.step.size1_in(3))
+            zs, outs = acc(z, u, k, p)
+            self._vm[size] = ca.Function("blk", [z, u, k, p], [zs[:, -1], outs])
+        return self._vm[size]
+
     def _run_vm(self, z0, U, K, P, block: int = 100):
         import numpy as np
 
         n_steps = U.shape[0]
-        n_blocks = -(-n_steps // block)
-        padded = np.zeros((n_blocks * block, self.nu))
-        padded[:n_steps] = U
-        if block not in self._vm:
-            # mapaccum broadcasts K and P to every step; blocks keep that copy small.
-            acc = self.step.mapaccum("acc", block)
-            z, u = ca.MX.sym("z", self.nz), ca.MX.sym("u", self.nu, block)
-            k, p = ca.MX.sym("K", self.step.size1_in(2)), ca.MX.sym("P", self.step.size1_in(3))
-            zs, outs = acc(z, u, k, p)
-            self._vm[block] = ca.Function("blk", [z, u, k, p], [zs[:, -1], outs])
-        blk = self._vm[block]
         z = z0
         outs = []
-        for b in range(n_blocks):
-            z, out = blk(z, padded[b * block:(b + 1) * block].T, K, P)
+        # Whole blocks, then one block of the remainder: padding the last block with zero
+        # inputs would run the state past the last step.
+        for start in range(0, n_steps, block):
+            size = min(block, n_steps - start)
+            z, out = self._block(size)(z, U[start:start + size].T, K, P)
             outs.append(np.asarray(out).T)
-        out = np.vstack(outs)[:n_steps]
+        out = np.vstack(outs) if outs else np.empty((0, self.nout))
         return np.asarray(z).ravel(), out
