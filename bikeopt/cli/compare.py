@@ -145,7 +145,7 @@ def run(args) -> int:
     Returns
     -------
     int
-        Exit status: always 0.
+        Exit status: 1 if no IPOPT start converged (as ``bikeopt run`` for such a fit), else 0.
     """
     problem, settings = _problem(args)
     ipopt, baseline, evals = compare(problem, settings)
@@ -158,7 +158,7 @@ def run(args) -> int:
                           "baseline": baseline.to_dict()}, default=_json_default))
     else:
         print(table(problem, settings, ipopt, baseline, evals))
-    return 0
+    return 0 if ipopt.succeeded else 1
 
 
 def _json_default(obj):
