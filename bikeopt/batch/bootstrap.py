@@ -107,6 +107,8 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
                 durable_write(folder / f"chunk_{k:04d}.json", json.dumps(clean(
                     {"digest": digest, "rows": chunk_rows})).encode())
                 rows.update({r["index"]: r for r in chunk_rows})
+                print(f"bikeopt bootstrap: {len(rows)}/{replicates_n} replicates", file=log,
+                      flush=True)
     ordered = [rows[b] for b in range(replicates_n)]
     summary = summarize(cost.free, theta, ordered)
     content = clean({"fit": problem.name, "estimator": result.estimator, "seed": seed,
