@@ -143,6 +143,34 @@ def table(rows: list, out=sys.stdout) -> list:
     return failures
 
 
+def summary(rows: list, out=sys.stdout) -> None:
+    """One line per case and estimator: per method the range over the gains of the coverage
+    (k of n) and of the observed spread over the predicted standard deviation."""
+    groups = defaultdict(list)
+    for r in rows:
+        groups[r["case"], r["estimator"]].append(r)
+    methods = ["default", *METHODS]
+    print("\nsummary: per method, covered (min-max over the gains) and spread/sd (min-max)",
+          file=out)
+    print(f"{'case':20}{'estimator':18}" + "".join(f"{m:>24}" for m in methods), file=out)
+    for (case, est), rs in sorted(groups.items()):
+        cells = []
+        for m in methods:
+            covered, ratio = [], []
+            for g, truth in rs[0]["truth"].items():
+                point = np.array([(r["corrected"] if m == "default" and r["corrected"]
+                                   else r["estimate"])[g] for r in rs])
+                pairs = [r["interval_95"][g] if m == "default" else r["methods"][m]["interval"][g]
+                         for r in rs]
+                lo, hi = np.array(pairs, dtype=float).T
+                covered.append(int(np.sum((lo <= truth) & (truth <= hi))))
+                sd = np.nanmedian(hi - lo) / 3.92 if np.isfinite(hi - lo).any() else np.nan
+                ratio.append(point.std(ddof=1) / sd if sd > 0 else np.nan)
+            cells.append(f"{min(covered):>3}-{max(covered):>2}/{len(rs)} "
+                         f"{np.nanmin(ratio):5.2f}-{np.nanmax(ratio):5.2f}")
+        print(f"{case:20}{est:18}" + "".join(f"{c:>24}" for c in cells), file=out)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--realizations", type=int, default=50)
@@ -186,7 +214,9 @@ def main() -> int:
                 rows += new
                 print(f"  {case} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
                       flush=True)
-    failures = table([r for r in rows if r["case"] in args.cases.split(",")])
+    mine = [r for r in rows if r["case"] in args.cases.split(",")]
+    failures = table(mine)
+    summary(mine)
     interval = np.median([r["interval_seconds"] for r in rows])
     point = np.median([r["multistart_seconds"] for r in rows])
     print(f"\ndefault interval method: median {interval:.2f} s per fit, point fit "
