@@ -14,7 +14,7 @@ from bikeopt.model.parameters import (
     steer_by_wire_table35,
 )
 
-# Meijaard et al. (2007), Proc. R. Soc. A 463, eq. (5.3)-(5.6), as quoted in CONVENTIONS.md.
+# Meijaard et al. (2007), Proc. R. Soc. A 463, eq. (5.3)-(5.6), as quoted in docs/conventions.md.
 PUBLISHED = {
     "M": [[80.81722, 2.31941332208709], [2.31941332208709, 0.29784188199686]],
     "C1": [[0, 33.86641391492494], [-0.85035641456978, 1.68540397397560]],

@@ -60,7 +60,7 @@ def test_unstable_loop_grows_in_simulation():
 @pytest.mark.parametrize("kind", ["vdrop", "dop"])
 def test_perfect_predictor_is_exact_without_disturbance(kind):
     # With a perfect internal model and w = 0 the prediction equals the current sensed signals
-    # after the first D steps, for any command history (CONVENTIONS.md, VDROP steps 1-3).
+    # after the first D steps, for any command history (docs/conventions.md, VDROP steps 1-3).
     rng = np.random.default_rng(7)
     p = discrete_plant(ON, 3.6)
     steps = riders.model(kind).delays.steps(0.005)

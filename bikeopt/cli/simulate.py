@@ -61,7 +61,7 @@ def register(sub) -> None:
     p = sub.add_parser(
         "simulate", help="simulate a rider model on the bicycle",
         description="Simulate the rider-bicycle loop from rest at dt = 5 ms and write a CSV. "
-        "Gains in the order of CONVENTIONS.md; write --gains=-111.62,1.8,... when the first "
+        "Gains in the order of docs/conventions.md; write --gains=-111.62,1.8,... when the first "
         "is negative. Limits (speed, duration, pulse size) are in docs/limits.md.")
     p.add_argument("--model", required=True, choices=MODELS)
     p.add_argument("--speed", required=True, type=float,

@@ -36,7 +36,7 @@ SUBSETS = ("train", "validation")
 
 SIGNALS = ("w", "phidot", "deltadot", "phi", "delta", "psi", "T_delta", "speed")
 """Measured signals of a run, in file order: the perturbation, the six lateral channels
-(CONVENTIONS.md order) and the forward speed."""
+(docs/conventions.md order) and the forward speed."""
 
 COLUMNS = ("time",) + SIGNALS
 """Columns of every run file (CSV header names, .npy field names)."""

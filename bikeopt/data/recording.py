@@ -1,6 +1,6 @@
 """From a closed-loop simulation at 5 ms to a 1000 Hz recording, exactly consistent.
 
-The rider models run at ``dt = 5`` ms (CONVENTIONS.md). A synthetic run is made in three steps:
+The rider models run at ``dt = 5`` ms (docs/conventions.md). A synthetic run is made in three steps:
 
 1. the perturbation ``w`` and the remnant are sequences on the 5 ms grid, held over each step;
 2. the closed loop (:meth:`bikeopt.loop.closedloop.ClosedLoop.simulate`) is run at 5 ms from rest,

@@ -1,7 +1,7 @@
 """The rider-bicycle closed loop: simulation, derivatives and stability.
 
 :class:`ClosedLoop` ties a bicycle at a speed, the neuromuscular filter and a rider model into
-the discrete loop of CONVENTIONS.md (``dt = 5`` ms, everything at rest at ``k = 0``,
+the discrete loop of docs/conventions.md (``dt = 5`` ms, everything at rest at ``k = 0``,
 ``y_k = C x_k``, ``a_k`` from information available at step ``k``,
 ``x_{k+1} = A x_k + B a_k + H w_k``). It chooses the form of the step map
 (:mod:`bikeopt.loop.stepmap`): the 7-state delay-free form whenever it is exact (zero delay, or a

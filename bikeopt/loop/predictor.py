@@ -1,6 +1,6 @@
 """The variable delay reafferent optimal predictor (VDROP) and the DOP (thesis 3.2.2, Fig. 3.7-3.8).
 
-CONVENTIONS.md fixes the algorithm. At step ``k``, with ``D = max_i d_i`` and an internal model
+docs/conventions.md fixes the algorithm. At step ``k``, with ``D = max_i d_i`` and an internal model
 ``(A_m, B_m)``:
 
 1. the register ``xi`` estimates ``x_{k-D}``: sensed components from ``y_{k-D}``, the unsensed
@@ -136,7 +136,7 @@ def disturbance_filter(A: np.ndarray, H: np.ndarray, steps, smith: bool) -> np.n
 
 
 def predict_literal(A_m, B_m, steps, y_hist, a_hist, tdot_est):
-    """One literal evaluation of the predictor, exactly as written in CONVENTIONS.md.
+    """One literal evaluation of the predictor, exactly as written in docs/conventions.md.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""A literal NumPy implementation of the closed loop, step by step as CONVENTIONS.md writes it.
+"""A literal NumPy implementation of the closed loop, step by step as docs/conventions.md writes it.
 
 It shares no code with the CasADi step maps except the plant matrices and is slow (a Python loop
 with the full ``D``-step predictor at every step); it is the independent second formulation the

@@ -79,7 +79,7 @@ def delay_free_step(s: Layout) -> ca.Function:
 
 
 def _predict(s: Layout, blocks, state, y_at, y):
-    """The VDROP/DOP prediction ``p_k`` (CONVENTIONS.md steps 1-3), segment by segment."""
+    """The VDROP/DOP prediction ``p_k`` (docs/conventions.md steps 1-3), segment by segment."""
     n, nch, D = s.n, s.n_channels, s.D
     if D == 0:
         return list(y)

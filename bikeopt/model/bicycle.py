@@ -4,7 +4,7 @@
 ``f = [T_phi, T_delta]`` (N m). The canonical matrices come from the 25 benchmark parameters by
 the formulas of Meijaard et al. (2007), appendix A, or, for the steer-by-wire bicycle, from the
 matrices printed in thesis Table 3.6 (its Table 3.5 parameters do not reproduce them; see
-CONVENTIONS.md and docs/decisions.md).
+docs/conventions.md and docs/decisions.md).
 
 State-space forms use the state ``x = [phi', delta', phi, delta]`` (4 states) or, with heading
 (eq. 3.3), ``x = [phi', delta', phi, delta, psi]`` (5 states).
@@ -22,7 +22,7 @@ from bikeopt.model.parameters import BenchmarkParameters, meijaard2007
 from bikeopt.thesis.published import TABLE_3_6
 
 GRAVITY = 9.81
-"""Gravitational acceleration [m/s^2] used throughout (CONVENTIONS.md)."""
+"""Gravitational acceleration [m/s^2] used throughout (docs/conventions.md)."""
 
 
 def canonical_matrices(p: BenchmarkParameters):

@@ -1,4 +1,4 @@
-"""Named sensory channels and their delays (thesis 3.3.2, CONVENTIONS.md "Sensory delays")."""
+"""Named sensory channels and their delays (thesis 3.3.2, docs/conventions.md "Sensory delays")."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from bikeopt.errors import BikeoptInputError, require_finite
 
 LATERAL_CHANNELS = ("phidot", "deltadot", "phi", "delta", "psi", "T_delta")
-"""Sensed signals of the lateral problem, in the order of CONVENTIONS.md."""
+"""Sensed signals of the lateral problem, in the order of docs/conventions.md."""
 
 STEERING_CHANNELS = ("phidot", "deltadot", "phi", "delta", "T_delta")
 """Sensed signals of the chapter-4 (steering perturbation) problem."""

@@ -1,7 +1,7 @@
 """The rider model type: named gains, free and fixed gains, bounds, start boxes, delays.
 
 A :class:`RiderModel` is a pure gain on sensed signals, ``a = -K s`` (negative feedback,
-CONVENTIONS.md), followed by the neuromuscular filter; the thesis's five models are built in
+docs/conventions.md), followed by the neuromuscular filter; the thesis's five models are built in
 :mod:`bikeopt.model.riders`.
 """
 
@@ -33,7 +33,7 @@ class RiderModel:
     kind : str
         One of :data:`KINDS`.
     gain_names : tuple of str
-        All gains of the model in their canonical order (CONVENTIONS.md).
+        All gains of the model in their canonical order (docs/conventions.md).
     channels : tuple of str
         Sensed channels fed back by the reflexive gains, same order as the first gains.
     delays : DelaySet

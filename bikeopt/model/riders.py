@@ -1,6 +1,6 @@
 """Rider control models: named gains, free and fixed gains, bounds (thesis 3.2.2-3.2.3, 4.1.2).
 
-Every model is a pure gain on sensed signals, ``a = -K s`` (negative feedback, CONVENTIONS.md),
+Every model is a pure gain on sensed signals, ``a = -K s`` (negative feedback, docs/conventions.md),
 followed by the neuromuscular filter. The models differ in what ``s`` is:
 
 - ``zero-delay``: ``s_k = y_k``;

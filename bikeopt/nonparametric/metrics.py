@@ -1,6 +1,6 @@
 """Comparison metrics: VAF (two forms), power spectral centroid, relative delay (thesis 2.3.5).
 
-VAF forms (CONVENTIONS.md "Cost and metrics"), both in percent:
+VAF forms (docs/conventions.md "Cost and metrics"), both in percent:
 
 - ``"energy"`` (eq. 3.13): ``100 (1 - sum (y - yhat)^2 / sum y^2)``;
 - ``"variance"`` (eq. 2.8): ``100 (1 - var(y - yhat) / var(y))``, blind to constant offsets.

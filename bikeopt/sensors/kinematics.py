@@ -2,7 +2,7 @@
 
 Frames (docs/sensors.md, "Frames and signs"): the world frame is north-east-down-like with ``Z``
 down; the bicycle frame is the rear frame's ``x`` forward, ``y`` right, ``z`` down (the
-Whipple-Carvallo frame of CONVENTIONS.md), reached from the world by yaw ``psi`` about ``Z``,
+Whipple-Carvallo frame of docs/conventions.md), reached from the world by yaw ``psi`` about ``Z``,
 pitch ``theta`` about ``y'`` and roll ``phi`` about ``x''`` (intrinsic Z-Y'-X'', thesis A.1).
 The linear bicycle has no pitch, so the IMU kinematics below take ``theta = 0``; the rotation
 matrix itself is general (calibration and magnetometer use all three angles).

@@ -18,11 +18,11 @@ This module holds data only and imports nothing from bikeopt, so every layer may
 
 Two tables needed reading: the extracted text of Table D.1 shifts the row labels by one
 (``K_phi`` printed beside the roll-rate gain, a blank label beside ``K_Tdelta``); the values are
-taken in the canonical gain order of CONVENTIONS.md, which is also the pattern of Table 3.4
+taken in the canonical gain order of docs/conventions.md, which is also the pattern of Table 3.4
 (roll angle gain at its bound, heading gain near -90 at 2.8 m/s). Its 5.7 m/s roll-rate gain
 and CV are missing from the printed text. Table 4.1's column labels repeat symbols; its columns
 are, in order, ``K_phidot, K_deltadot, K_phi, K_delta, K_Tdelta, K_int_deltadot, K_int_delta``
-(the order fixed by CONVENTIONS.md and :data:`bikeopt.data.population.STEERING_GAINS`).
+(the order fixed by docs/conventions.md and :data:`bikeopt.data.population.STEERING_GAINS`).
 """
 
 from __future__ import annotations
