@@ -3,7 +3,7 @@ speed with error bars (Figs. 3.18, 4.8), VAF box plots (Fig. 4.7)."""
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -106,9 +106,13 @@ def gains_vs_speed(results, title=""):
     for ax in list(axes.flat)[len(gains):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
-    methods = sorted({f"{r.estimator} estimator, {r.interval_method} 95 % intervals"
-                      for r in results})
-    fig.suptitle(f"{title}\n{'; '.join(methods)}".strip(), fontsize=10)
+    # A correction that did not converge leaves some fits with the uncorrected method: say how many.
+    counts = Counter(r.interval_method for r in results)
+    methods = "; ".join(m if len(counts) == 1 else f"{m} ({n} of {len(results)} fits)"
+                        for m, n in counts.most_common())
+    estimators = ", ".join(sorted({r.estimator for r in results}))
+    fig.suptitle(f"{title}\n{estimators} estimator, 95 % intervals: {methods}".strip(),
+                 fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -282,7 +282,7 @@ def data_section(generators) -> list[str]:
 
 
 def figures_section(p, found) -> list[str]:
-    """Links to each part's summary figures (the first one shown) and its per-fit figures.
+    """Links to each part's summary figures and its per-fit figures; the thesis estimator's shown.
 
     Parameters
     ----------
@@ -302,7 +302,9 @@ def figures_section(p, found) -> list[str]:
         lines.append(f"- Table {part.table}: " + ", ".join(links)
                      + (f"; per-fit figures ({len(fits)}) in `{part.stem}/figures/`" if fits
                         else ""))
-        for f in summary[:1]:
+        # The tables above are the thesis estimator's, so its figure is the one shown.
+        shown = [f for f in summary if "__thesis" in f.stem or "__" not in f.stem]
+        for f in (shown or summary)[:1]:
             lines += ["", f"![{f.stem}]({Path(part.stem) / 'figures' / f.name})", ""]
     return lines + [""]
 
