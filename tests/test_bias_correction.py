@@ -11,11 +11,14 @@ the bound (the cost's gradient there).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
+import numpy as np
 import pytest
 
 from bikeopt.data import load_dataset, synthetic
 from bikeopt.data.synthetic import SENSOR_STD
-from bikeopt.estimation import FitSettings, NonparametricOutputs, fit
+from bikeopt.estimation import FitSettings, NonparametricOutputs, correction, fit
 from bikeopt.model.riders import vdrop
 from bikeopt.thesis.conditions import lateral_problem
 
@@ -69,3 +72,40 @@ def test_a_correction_that_finds_no_gains_is_not_applied(tmp_path):
     assert result.estimate_corrected is None
     assert result.interval_method == "parametric"
     assert result.interval_95 == result.uncertainty["parametric"]["interval"]
+
+
+class _LinearReplay:
+    """A replay whose estimator is the affine map ``g(theta) = A theta + b`` (no pipeline)."""
+
+    A = np.array([[1.0, 0.5], [0.3, 1.0]])
+    b = np.array([0.2, -0.1])
+    problem = SimpleNamespace(rider=SimpleNamespace(free_gains=("K_a", "K_b")))
+
+    def records(self, theta):
+        return [{"theta": np.asarray(theta, dtype=float)}]
+
+    def newton(self, records, x0, fixed, bounded=False):
+        return self.A @ records[0]["theta"] + self.b, SimpleNamespace(gradient=np.zeros_like)
+
+
+def test_a_gain_pushed_beyond_its_bound_is_held_and_the_others_solve_their_equations(
+        monkeypatch):
+    # Independent answer: with K_a held at its bound, K_b solves its own row of
+    # A theta + b = theta_hat exactly; the unbounded solution of the 2x2 system puts K_a beyond
+    # the bound. Clipping without dropping K_a's equation stopped at a wrong K_b.
+    replay = _LinearReplay()
+    monkeypatch.setattr(correction, "_jacobian", lambda cost, image, theta, bound=None: replay.A)
+    theta_hat = np.array([1.0, 1.0])
+    unbounded = np.linalg.solve(replay.A, theta_hat - replay.b)
+    upper = np.array([unbounded[0] - 0.2, 10.0])
+    k_b = (theta_hat[1] - replay.b[1] - replay.A[1, 0] * upper[0]) / replay.A[1, 1]
+    # K_a's statistic ends 0.17 from the data's: within the noise of a unit covariance (the
+    # data are consistent with K_a at its bound), 17 standard deviations outside a 0.01 one.
+    for sd, consistent in ((1.0, True), (0.01, False)):
+        fix = correction.correct(replay, theta_hat, [-10.0, -10.0], upper, iterations=12,
+                                 hessian=np.eye(2), cov_free=sd**2 * np.eye(2))
+        assert fix.pinned == ("K_a",)
+        assert fix.estimate[0] == upper[0]
+        assert fix.estimate[1] == pytest.approx(k_b, rel=1e-10)
+        assert fix.converged is consistent
+        assert consistent or "K_a held at its bound" in fix.failures[-1]

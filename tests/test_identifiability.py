@@ -156,6 +156,8 @@ def test_bad_input_is_named():
         analyze(NAMES, [1.0, 2.0, 3.0], np.eye(3), threshold=0.0)
     with pytest.raises(BikeoptInputError, match="combination"):
         combination(NAMES, [1.0, 2.0, 3.0], np.eye(3), {"d": 1.0})
+    with pytest.raises(BikeoptInputError, match="non-zero coefficient"):  # "a-a" on the CLI
+        combination(NAMES, [1.0, 2.0, 3.0], np.eye(3), {"a": 0.0})
     with pytest.raises(BikeoptInputError, match="noise"):
         hac_information(sens, noise=[np.zeros((2, 3))])
     cost, truth = steering_cost(seconds=10.0)

@@ -140,6 +140,18 @@ class Pool:
         """
         return self._executor.submit(fn, *args)
 
+    def warm(self, fn) -> None:
+        """Start every local worker now on ``fn``, so that it imports while the parent works.
+
+        Parameters
+        ----------
+        fn : callable
+            A picklable module-level function without arguments; its result is ignored.
+        """
+        if self._client is None and self._executor is not None:
+            for _ in range(self._local_workers):
+                self._executor.submit(fn)
+
     @property
     def restartable(self) -> bool:
         """Local process pools break when a worker dies and are restarted; Dask reschedules."""

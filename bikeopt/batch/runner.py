@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from bikeopt.batch.executors import ExecutorSpec, open_pool
 from bikeopt.batch.store import TaskStore, durable_write
-from bikeopt.batch.tasks import Outcome, execute
+from bikeopt.batch.tasks import Outcome, execute, warm_up
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.result import FitResult
@@ -176,6 +176,19 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
     spec = spec or ExecutorSpec()
     tasks = list(tasks)
     store_list = _stores(tasks, out)
+    with contextlib.ExitStack() as early:
+        pool = None
+        if spec.scheduler is None and (not resume or any(
+                not s.result_path(t.task_id).is_file()
+                for t, s in zip(tasks, store_list, strict=True))):
+            # Local workers import bikeopt (about 1.7 s) while this process prepares the data.
+            pool = early.enter_context(open_pool(spec))
+            pool.warm(warm_up)
+        return _run(tasks, store_list, spec, resume, progress, log, prepare, pool)
+
+
+def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> BatchSummary:
+    """:func:`run_batch` once its local pool, if any, is started (``pool`` or None)."""
     if prepare and spec.local_machine:
         tasks = prepare_data(tasks, progress=None if progress else False)
     unique = list({id(s): s for s in store_list}.values())
@@ -197,7 +210,9 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
         failed = {}
         if todo:
             with tqdm(total=len(todo), unit="fit", desc="batch", file=log, disable=not progress,
-                      dynamic_ncols=True) as bar, open_pool(spec) as pool:
+                      dynamic_ncols=True) as bar, (
+                    contextlib.nullcontext(pool) if pool is not None else open_pool(spec)
+            ) as pool:
                 description = pool.description
                 bar.set_postfix_str(description)
 

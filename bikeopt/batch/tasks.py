@@ -195,6 +195,11 @@ class Outcome:
     worker: str = ""
 
 
+def warm_up() -> None:
+    """Nothing: submitted first, it makes a new worker import this module (and bikeopt's fit
+    and plotting stack) before its first task arrives."""
+
+
 def execute(task: Task) -> Outcome:
     """Run one task in this process: build the cost, fit, render the figure. Never raises.
 

@@ -188,6 +188,9 @@ def combination(names, theta, information, coefficients, level: float = 0.95,
     if bad:
         raise BikeoptInputError("combination", bad[0], f"one of {list(names)}")
     a = np.array([float(coefficients.get(g, 0.0)) for g in names])
+    if not np.any(a):
+        raise BikeoptInputError("combination", dict(coefficients),
+                                "at least one non-zero coefficient")
     theta = np.asarray(theta, dtype=float)
     C, null, _ = pseudo_covariance(information)
     return evaluate(names, theta, C, null, a, normal_critical_value(level),

@@ -1,23 +1,24 @@
 """Bias correction by indirect inference: invert the estimator's noise-free map.
 
-An estimator is biased when, even on data without noise, it does not return the gains that
-made the data: the torque-effort term of eq. 3.12 pulls the gains toward small steer torques
-(+9 to +15 % on exact data), and the non-parametric step (3.08 s IRFs, 10 Hz low-pass) distorts
-the targets (1-5 %). Both are deterministic functions of the gains. Let ``g(theta)`` be the
-estimate the fit would return on the pipeline replayed without noise from gains ``theta``
-(:class:`bikeopt.estimation.replay.Replay`). The corrected estimate solves
+An estimator is biased when, even on data without noise, it does not return the gains that made
+the data: the torque-effort term of eq. 3.12 pulls the gains toward small steer torques (-100 to
++52 % on exact data, docs/estimators.md), and the non-parametric step (3.08 s IRFs, 10 Hz
+low-pass) distorts the targets (0.1-5 %). Both are deterministic functions of the gains. Let
+``g(theta)`` be the estimate the fit would return on the pipeline replayed without noise from
+gains ``theta`` (:class:`bikeopt.estimation.replay.Replay`). The corrected estimate solves
 ``g(theta*) = theta_hat`` by the iteration ``theta_{k+1} = theta_k + D^-1 (theta_hat -
-g(theta_k))``, ``theta_0 = theta_hat``, ``D = dg/dtheta`` at the first replay (with ``D = I``
-one step is the classical bootstrap bias correction; iterating inverts the bias map when the
-bias depends on the gains). Near the solution ``theta_hat - theta* ~ D (theta - theta*)``, so
-the corrected covariance is ``D^-1 C D^-T`` (``C`` the estimate's).
-Each ``g`` is a few exact Newton steps from ``theta_hat`` on the replayed cost
+g(theta_k))``, ``theta_0 = theta_hat``, ``D = dg/dtheta`` at every iterate (with ``D = I`` one
+step is the classical bootstrap bias correction; iterating inverts the bias map when the bias
+depends on the gains). A gain whose step leaves its bound is held there and its equation dropped
+(an active set), so that the other gains still solve theirs. Near the solution ``theta_hat -
+theta* ~ D (theta - theta*)``, so the corrected covariance is ``D^-1 C D^-T`` (``C`` the
+estimate's). Each ``g`` is a few exact Newton steps from ``theta_hat`` on the replayed cost
 (:meth:`Replay.newton`); ``D`` comes from the implicit function theorem.
 
-A gain the estimator puts at a bound is not thereby known: the effort term pushes the roll
-gain of VDROP at 2.8 m/s to its -250 bound from a rider whose gain is -226. For such a gain the
-statistic matched is the cost's gradient at the bound (the data's pull beyond it) instead of
-the estimate, which identifies the gain as long as the gradient moves with it.
+A gain the estimator puts at a bound is not thereby known: the effort term pushes the roll gain
+of VDROP at 2.8 m/s to its -250 bound from a rider whose gain is -226. For such a gain the
+statistic matched is the cost's gradient at the bound (the data's pull beyond it) instead of the
+estimate, which identifies the gain as long as the gradient moves with it.
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
+
+NORMAL_95 = 1.959963984540054
+"""Two-sided 95 % normal quantile: the largest mismatch, in standard deviations, of the
+statistic of a gain held at a bound for the correction still to count."""
 
 
 @dataclass(frozen=True)
@@ -47,7 +52,11 @@ class BiasCorrection:
         ``D^-1 C_s D^-T``, ``C_s`` the statistic's covariance.
     iterations : int
     converged : bool
-        The last step moved every gain by less than the tolerance.
+        The last step moved every gain by less than the tolerance, the gains held at a bound
+        (``pinned``) excluded from the equations it solved.
+    pinned : tuple of str
+        Gains whose corrected value is held at a bound because the iteration pushed them
+        beyond it; their statistic is not matched (the data want them outside the bounds).
     history : tuple of tuple
         ``theta_k`` of every iteration.
     failures : tuple of str
@@ -63,6 +72,7 @@ class BiasCorrection:
     converged: bool
     history: tuple = ()
     failures: tuple = field(default=())
+    pinned: tuple = ()
 
     def to_dict(self) -> dict:
         """JSON-ready summary by gain."""
@@ -70,7 +80,8 @@ class BiasCorrection:
                 "estimate": dict(zip(self.names, map(float, self.estimate), strict=True)),
                 "bias": dict(zip(self.names, map(float, self.bias), strict=True)),
                 "iterations": self.iterations, "converged": self.converged,
-                "applied": self.converged, "failures": list(self.failures)}
+                "applied": self.converged, "failures": list(self.failures),
+                "pinned": list(self.pinned)}
 
 
 def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradient=None,
@@ -145,13 +156,14 @@ def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradie
     scale = np.maximum(np.abs(theta_hat), 1.0)
     theta, history, converged = theta_hat.copy(), [tuple(theta_hat)], False
     s, cost, image = statistic(theta)
+    pinned = np.zeros(p, bool)
     for _ in range(iterations if s is not None else 0):
         # Newton's D at every iterate (a chord on the first one converged only linearly where
         # the effort bias changes with the gains; Broyden's secant updates were thrown off by
         # small steps). D leaves out the FIR step's own part, so steering fits, where that part
         # is large, converge linearly (about 10 steps).
         D = _jacobian(cost, image, theta, bound)
-        delta = _step_matrix(D, matched, kept) @ (s_hat - s)
+        delta, pinned = _active_step(D, s_hat - s, theta, lower, upper, matched, kept)
         for _ in range(6):
             new = np.where(kept, theta_hat, np.clip(theta + delta, lower, upper))
             trial = statistic(new)
@@ -170,22 +182,53 @@ def correct(replay, theta_hat, lower, upper, at_bound=None, hessian=None, gradie
     D = _jacobian(cost, image, theta, bound) if image is not None else np.full((p, p), np.nan)
     cov_star = np.full((p, p), np.nan)
     use = ~kept & np.all(np.isfinite(D), axis=1)
-    if cov_free is not None and hessian is not None and use.any() and np.all(
-            np.isfinite(cov_free)):
+    names = tuple(replay.problem.rider.free_gains)
+    C = None
+    if cov_free is not None and hessian is not None and np.all(np.isfinite(cov_free)):
         H = np.asarray(hessian, dtype=float)
         V = H @ np.asarray(cov_free, dtype=float) @ H  # Var(grad V_N)
         A = _statistic_map(H, bound, matched)
         C = A @ V @ A.T
+    if converged and pinned.any():
+        # A gain held at a bound is a correction only if the data are consistent with it
+        # there: its statistic's mismatch within the noise. Otherwise no gains inside the
+        # bounds reproduce the estimate (a structure that cannot, e.g. Table D.1's).
+        off = np.abs(s_hat - s) / np.sqrt(np.diag(C)) if C is not None else np.full(p, np.inf)
+        wrong = [i for i in np.flatnonzero(pinned) if not off[i] <= NORMAL_95]
+        if wrong:
+            converged = False
+            failures += [f"{names[i]} held at its bound, where its statistic is {off[i]:.3g} "
+                         f"standard deviations from the data's" for i in wrong]
+    if C is not None and use.any():
         idx = np.ix_(use, use)
         try:
             Di = np.linalg.inv(D[idx])
             cov_star[idx] = Di @ C[idx] @ Di.T
         except np.linalg.LinAlgError:
             failures.append("ds/dtheta is singular: no corrected covariance")
-    return BiasCorrection(names=tuple(replay.problem.rider.free_gains), estimate=theta,
+    return BiasCorrection(names=names, estimate=theta,
                           bias=bias, jacobian=D, cov=cov_star, iterations=len(history) - 1,
                           converged=converged, history=tuple(history),
-                          failures=tuple(failures))
+                          failures=tuple(failures),
+                          pinned=tuple(n for n, q in zip(names, pinned, strict=True) if q))
+
+
+def _active_step(D, r, theta, lower, upper, matched, kept):
+    """Newton step ``D^-1 r`` with the gains at a bound that it pushes outward held there.
+
+    Returns ``(delta, pinned)``. A held gain's equation is dropped and the others are solved
+    without it; otherwise a clipped gain's zero step would look like convergence while the
+    other gains' steps still assumed it moved.
+    """
+    pinned = np.zeros(theta.size, bool)
+    for _ in range(theta.size):
+        delta = _step_matrix(D, matched, kept | pinned) @ r
+        out = ~kept & ~pinned & (((theta <= lower) & (delta < 0)) | ((theta >= upper)
+                                                                     & (delta > 0)))
+        if not out.any():
+            return delta, pinned
+        pinned |= out
+    return delta, pinned
 
 
 def _step_matrix(D, matched, kept) -> np.ndarray:

@@ -9,8 +9,8 @@ made it and every method's standard deviations, correlations and details. Method
     levels estimated from the data (:mod:`bikeopt.estimation.parametric`): exact for the linear
     loop, no simulation, 1.96.
 ``sandwich``
-    The HAC sandwich ``H^-1 (Omega / N) H^-1`` from the long-run covariance of the per-sample
-    scores (quadratic-spectral kernel, Andrews' plug-in bandwidth,
+    The HAC sandwich ``m / (m - p) H^-1 (Omega / N) H^-1`` from the long-run covariance of the
+    per-sample scores (quadratic-spectral kernel, Andrews' plug-in bandwidth,
     :mod:`bikeopt.estimation.robust`) with fixed-b critical values (Kiefer & Vogelsang 2005):
     no noise model, but the plug-in bandwidth sees the white sensor noise and misses the slow
     remnant response, and the intervals come out too narrow (docs/uncertainty.md).
@@ -43,7 +43,6 @@ from bikeopt.estimation.uncertainty import Uncertainty
 METHODS = ("parametric", "sandwich", "white", "thesis")
 """Interval methods computed with every fit (the bootstrap is a separate run)."""
 
-DEFAULT_METHOD = "parametric"
 LEVEL = 0.95
 
 
@@ -133,7 +132,10 @@ def _bounded(out: Intervals, cost, theta, hessian, lower, upper, at_bound, cov_f
         return replace(out, lower=lo, upper=hi)
     profiled = []
     for i in near:
-        prof = profile_interval(cost, theta, lower, upper, i, cov_free, z=out.critical_value,
+        # The profile's calibration frees only gain i among the bound ones: a gain at a bound
+        # takes its variance from the all-free covariance, any other from the reported one.
+        cov_i = cov_free if at_bound[i] else out.cov
+        prof = profile_interval(cost, theta, lower, upper, i, cov_i, z=out.critical_value,
                                 hessian=hessian)
         lo[names[i]] = lower[i] if prof.lower_at_bound else prof.lower
         hi[names[i]] = upper[i] if prof.upper_at_bound else prof.upper
@@ -251,7 +253,7 @@ def corrected(base: Intervals, correction, lower, upper) -> Intervals:
     Parameters
     ----------
     base : Intervals
-        The estimate's intervals (the sandwich).
+        The estimate's intervals (the default method's).
     correction : BiasCorrection
     lower, upper : array_like, shape (p,)
 
@@ -269,5 +271,7 @@ def corrected(base: Intervals, correction, lower, upper) -> Intervals:
             shift = theta[i] - correction.history[0][i]
             lo[g], hi[g] = base.lower[g] + shift, base.upper[g] + shift
         lo[g], hi[g] = max(lo[g], lower[i]), min(hi[g], upper[i])
+    # Only a shifted base interval is still a profile; the others are Wald intervals.
+    kept = tuple(g for g in base.profiled if not np.isfinite(out.std[g]))
     return replace(out, lower=lo, upper=hi, method=f"{base.method}, bias-corrected",
-                   profiled=base.profiled)
+                   profiled=kept)

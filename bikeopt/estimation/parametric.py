@@ -15,7 +15,9 @@ so its covariance is exact:
 with ``M`` the remnant-to-score map (column ``j`` is one backward, adjoint, pass of the loop
 with the output weights ``2 (w_c / s_c^2) J_cj``; the remnant enters where the reflexive gains
 do) and ``U`` the perturbation-to-score map (the same weights correlated with the loop's impulse
-response to the perturbation, predictor included: the loop is time-invariant). Then ``cov =
+response to the perturbation, predictor included: the loop is time-invariant; the effort
+term's score, which the noise on the recorded perturbation also moves, is left out of ``U``:
+its weight is 0.04 against the fit terms' 1). Then ``cov =
 H^-1 Var(sum g) H^-1 / N^2`` (the linearised parametric bootstrap, computed in closed form). The
 noise levels come from the data at the estimate:
 

@@ -232,7 +232,9 @@ class Replay:
         Returns
         -------
         x : ndarray, shape (p,) or None
-            None when no step lowered the cost or the loop diverged.
+            The iterate where a step fell below ``rtol`` or, failing that, after ``steps``
+            steps (not checked further: started at the estimate, the replays' minima are a few
+            steps away); None when no step lowered the cost or the loop diverged.
         cost : GrayBoxCost
             The replayed cost.
         """

@@ -106,7 +106,7 @@ class HACCovariance:
         level : float
             Two-sided coverage in (0, 1), e.g. 0.95.
         fixed_b : bool
-            Use the fixed-b critical value (slower: simulated, about 10000 draws) instead
+            Use the fixed-b critical value (slower: simulated, 2000 seeded draws) instead
             of the normal one.
 
         Returns
@@ -130,7 +130,7 @@ class HACCovariance:
         level : float
             Two-sided coverage in (0, 1), e.g. 0.95.
         fixed_b : bool
-            Use the fixed-b critical value (slower: simulated, about 10000 draws) instead
+            Use the fixed-b critical value (slower: simulated, 2000 seeded draws) instead
             of the normal one.
 
         Returns
@@ -166,8 +166,8 @@ FIXED_B_GRID = 1000
 
 @functools.lru_cache(maxsize=256)
 def _fixed_b(run_lengths: tuple, kernel: str, bandwidth: float, level: float) -> float:
-    # 2000 draws (0.1 s) keep the value within about 0.05 of the converged one; intervals of
-    # a fit need no more (docs/uncertainty.md).
+    # 2000 draws (0.1 s) of seed 0 are within 0.04 of 10,000 draws at S = 500 and 2204 on
+    # 12,000 samples (another seed's 2000 draws differ by up to 0.16); docs/uncertainty.md.
     return fixed_b_critical_value(run_lengths, kernel, bandwidth, level, n_draws=2000)
 
 
