@@ -253,6 +253,19 @@ def test_parameter_at_a_bound_is_left_out():
                                rtol=1e-12)
 
 
+def test_a_mean_in_the_scores_is_a_bias_not_a_variance():
+    # Scores that do not average to zero (another cost's, or a gain's at a bound) give the
+    # covariance of the same scores centred: a constant shift must not change it.
+    rng = np.random.default_rng(17)
+    n = 800
+    X = np.column_stack([np.ones(n), ar1(rng, 0.8, n), rng.normal(size=n)])
+    _, _, g, H = ols(X, X @ np.array([1.0, 1.0, 1.0]) + ar1(rng, 0.8, n))
+    shifted = g + np.array([0.3, -2.0, 1.0]) * np.abs(g).mean(axis=0)
+    for bw in (0.0, 25.0):
+        np.testing.assert_allclose(hac_covariance(shifted, H, bandwidth=bw).cov,
+                                   hac_covariance(g, H, bandwidth=bw).cov, rtol=1e-10)
+
+
 @pytest.mark.parametrize("kwargs, field", [({"kernel": "hann"}, "kernel"),
                                            ({"bandwidth": -1.0}, "bandwidth"),
                                            ({"bandwidth": "silverman"}, "bandwidth"),

@@ -285,7 +285,11 @@ def hac_covariance(scores, hessian, kernel: str = "qs", bandwidth="andrews",
     if bound.shape != (p,):
         raise BikeoptInputError("at_bound", f"shape {bound.shape}", f"shape ({p},)")
     free = ~bound
-    runs_f = [g[:, free] for g in runs]
+    # Centred on the overall mean: scores of another cost (the measured signals at a
+    # non-parametric estimate) or of a gain at a bound do not average to zero, and their mean
+    # is a bias, not a variance (the fixed-b reference is centred the same way).
+    mean = np.concatenate(runs)[:, free].mean(axis=0)
+    runs_f = [g[:, free] - mean for g in runs]
     S, rule = _resolve_bandwidth(runs_f, kernel, bandwidth) if free.any() else (0.0, "given")
     cov, omega = np.full((p, p), np.nan), np.full((p, p), np.nan)
     inflation = np.full(p, np.nan)
