@@ -17,7 +17,7 @@ The last lines give the default interval method's cost as a multiple of the poin
 
 Rows are appended to ``OUT/rows.jsonl`` as realizations finish: a rerun continues.
 
-Run: python benchmarks/bench_coverage.py [--realizations 50] [--difficulty default|thesis]
+Run: python benchmarks/bench_coverage.py [--realizations 50] [--difficulty default|thesis|...]
      [--bounds thesis|wide] [--workers 2] [--starts 8] [--out results/coverage/default]
 """
 
@@ -181,7 +181,8 @@ def main() -> int:
     ap.add_argument("--starts", type=int, default=8)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    out = Path(args.out or f"results/coverage/{args.difficulty}-{args.bounds}")
+    level = args.difficulty.replace(":", "-")  # thesis:remnant -> thesis-remnant
+    out = Path(args.out or f"results/coverage/{level}-{args.bounds}")
     out.mkdir(parents=True, exist_ok=True)
     path = out / "rows.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []

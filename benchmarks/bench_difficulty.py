@@ -39,10 +39,6 @@ import tempfile
 import time
 from pathlib import Path
 
-MECHANISMS = {"remnant": ("remnant_std", "remnant_cutoff"), "delays": ("delay_scale",),
-              "upper-body": ("upper_body",)}
-"""``--difficulties thesis:remnant`` etc.: one mechanism of the thesis preset alone."""
-
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -167,7 +163,7 @@ def one_case(tmp: Path, difficulty: str, model: str, speed: float, condition: st
     """FIR fit VAFs and (haptics on) gray-box VAFs of one generated run, in percent."""
     from bikeopt.data import load_dataset
     from bikeopt.data.synthetic import single_run_settings, synthesize
-    from bikeopt.data.synthsettings import DIFFICULTIES, SPREAD
+    from bikeopt.data.synthsettings import SPREAD
     from bikeopt.estimation import FitSettings, NonparametricOutputs, fit
     from bikeopt.model import riders
     from bikeopt.nonparametric.identify import identify_run
@@ -175,14 +171,8 @@ def one_case(tmp: Path, difficulty: str, model: str, speed: float, condition: st
 
     lateral = model != "cocontraction"
     kind = "lateral" if lateral else "steering"
-    base, _, only = difficulty.partition(":")
-    changes = {}
-    if only:  # one mechanism of the preset alone, on top of the default
-        keys = MECHANISMS[only]
-        changes = {k: v for k, v in DIFFICULTIES[base][kind].items() if k in keys}
-        base = "default"
-    settings = single_run_settings(model, speed, condition, difficulty=base, seed=seed,
-                                   spread=SPREAD[kind], **changes)
+    settings = single_run_settings(model, speed, condition, difficulty=difficulty, seed=seed,
+                                   spread=SPREAD[kind])
     folder = tmp / f"{difficulty}-{model}-{condition}-{speed:g}-{seed}"
     synthesize(settings, folder, overwrite=True)
     run = load_dataset(folder).runs[0]

@@ -133,7 +133,7 @@ def test_thesis_data_is_seeded():
 
 
 @pytest.mark.parametrize(("change", "message"), [
-    ({"difficulty": "hard"}, "difficulty = 'hard'; expected one of ['default', 'thesis']"),
+    ({"difficulty": "hard"}, "difficulty = 'hard'; expected one of ['default', 'thesis', "),
     ({"remnant_cutoff": -1.0}, "remnant_cutoff = -1.0; expected 0 (white)"),
     ({"remnant_cutoff": 100.0}, "remnant_cutoff = 100.0; expected 0 (white)"),
     ({"remnant_cutoff": float("nan")}, "remnant_cutoff = nan"),

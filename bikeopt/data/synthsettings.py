@@ -58,7 +58,17 @@ DIFFICULTIES = {
 the data-generating model exactly (white remnant, white sensor noise). ``thesis``: VAFs in the
 range the thesis reports (docs/data.md, "Difficulty"): a low-pass remnant, sensory delays 20 %
 longer than the model's, and (lateral) an unmodelled upper body
-(:mod:`bikeopt.data.upperbody`)."""
+(:mod:`bikeopt.data.upperbody`). ``thesis:remnant``, ``thesis:delays``, ``thesis:upper-body``: one
+mechanism of the thesis preset alone on top of the default (``thesis:remnant`` keeps the model
+right and only colours the remnant, which the noise model of the intervals takes as white)."""
+
+MECHANISMS = {"remnant": ("remnant_std", "remnant_cutoff"), "delays": ("delay_scale",),
+              "upper-body": ("upper_body",)}
+"""The thesis preset's mechanisms by name: the settings each one changes (docs/data.md)."""
+DIFFICULTIES.update({
+    f"thesis:{name}": {kind: {k: v for k, v in DIFFICULTIES["thesis"][kind].items() if k in keys}
+                       for kind in ("lateral", "steering")}
+    for name, keys in MECHANISMS.items()})
 
 _EXTRA_DEFAULTS = {"remnant_cutoff": 0.0, "delay_scale": 1.0, "upper_body": None}
 """Settings added after generator version 1, at the value that leaves the bytes unchanged."""
