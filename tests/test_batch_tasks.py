@@ -105,3 +105,15 @@ def test_temporaries_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):
     live.write_text("{")
     assert store.clean_temporaries() == [dead]
     assert live.exists() and not dead.exists()
+
+
+def test_a_batch_folder_that_cannot_be_made_is_a_named_error(tmp_path):
+    """``--out`` under a regular file ended in a NotADirectoryError traceback from the lock;
+    the commands now refuse it first, and the library names ``out`` too."""
+    (tmp_path / "afile").write_text("mine\n")
+    for out in (tmp_path / "afile" / "sub", tmp_path / "afile"):
+        with pytest.raises(BikeoptInputError, match=r"^out = .*afile.*; expected a folder "
+                           r"bikeopt can create and write to \((NotADirectory|FileExists)"):
+            with TaskStore(out).lock():
+                pass
+    assert (tmp_path / "afile").read_text() == "mine\n"

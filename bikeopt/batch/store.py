@@ -312,8 +312,12 @@ class TaskStore:
 
         The kernel releases the lock when the process dies, SIGKILL included.
         """
-        self.out.mkdir(parents=True, exist_ok=True)
-        fh = open(self.out / ".batch.lock", "w")
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            fh = open(self.out / ".batch.lock", "w")
+        except OSError as exc:  # a file on the way, a read-only disk: the folder's fault
+            raise BikeoptInputError("out", str(self.out), "a folder bikeopt can create and "
+                                    f"write to ({type(exc).__name__}: {exc.strerror})") from None
         try:
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
