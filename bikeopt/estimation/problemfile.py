@@ -97,7 +97,7 @@ class ProblemFile:
             problem = self.factory(**point)
         except BikeoptInputError:
             raise
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:
             raise BikeoptInputError("problem()", point, f"a call that returns a problem "
                                     f"({_where(exc, self.path)})", str(self.path)) from None
         if not isinstance(problem, IdentificationProblem):
@@ -177,7 +177,9 @@ def load_problem_file(path) -> ProblemFile:
         spec.loader.exec_module(module)
     except BikeoptInputError:
         raise
-    except Exception as exc:  # any error inside the file is the file's, named with its line
+    except (Exception, SystemExit) as exc:  # any error inside the file is the file's, named
+        # with its line; sys.exit() in it too (it ended bikeopt silently with the file's status).
+        # KeyboardInterrupt is not caught: Ctrl-C stops the command.
         raise BikeoptInputError("PROBLEM", str(path),
                                 f"a problem file that loads ({_where(exc, path)})") from None
     finally:
