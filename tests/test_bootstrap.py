@@ -90,3 +90,61 @@ def test_a_killed_bootstrap_resumes_to_the_same_replicates(fitted, tmp_path):
     assert subprocess.run(cmd, capture_output=True).returncode == 0
     again = json.loads((out / "bootstrap.json").read_text())
     assert [r["x"] for r in again["rows"]] == [r["x"] for r in reference["rows"]]
+
+
+def test_bootstrap_json_names_its_fit_and_data_and_a_changed_fit_is_not_resumed(fitted,
+                                                                                 tmp_path):
+    """bootstrap.json held only the problem's name: it now records the fit file (absolute
+    path, the SHA-256 of its bytes), the fit's problem and settings and the data's content
+    digest; the chunks' digest covers the refits' IPOPT settings and the data."""
+    import dataclasses
+    import hashlib
+    import io
+
+    from bikeopt.batch.store import normalized
+    from bikeopt.data.identity import dataset_digest
+
+    root, result, path, _ = fitted
+    out = tmp_path / "boot"
+    content = run_bootstrap(result, out, 2, seed=0, spec=ExecutorSpec(workers=1), chunk=2,
+                            fit_file=path)
+    stored = json.loads((out / "bootstrap.json").read_text())
+    assert stored["fit_file"]["path"] == str(path.absolute())
+    assert stored["fit_file"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert stored["fit_file"]["result_sha256"] is None  # saved by fit(), not by a batch
+    assert stored["problem"] == normalized(result.problem.to_dict())
+    assert stored["settings"] == normalized(result.settings.to_dict())
+    assert stored["data"]["dataset_digest"] == dataset_digest(root / "data")
+    assert stored["data"]["dataset"] == str(root / "data")
+    assert content["digest"] == stored["digest"]
+    log = io.StringIO()
+    run_bootstrap(result, out, 2, seed=0, spec=ExecutorSpec(workers=1), chunk=2, log=log)
+    assert "(2 kept, 0 to compute)" in log.getvalue()
+    other = dataclasses.replace(result, settings=result.settings.with_changes(
+        ipopt=(("ipopt.max_iter", 2999),)))
+    log = io.StringIO()
+    changed = run_bootstrap(other, out, 2, seed=0, spec=ExecutorSpec(workers=1), chunk=2,
+                            log=log)
+    assert "(0 kept, 2 to compute)" in log.getvalue()
+    assert changed["digest"] != content["digest"]
+
+
+def test_an_output_that_is_a_file_is_refused_before_any_work(fitted, tmp_path, monkeypatch):
+    """``--out FILE`` failed only when the first chunk was written."""
+    import bikeopt.batch.bootstrap as module
+    from bikeopt.cli.main import main
+    from bikeopt.errors import BikeoptInputError
+
+    _, result, path, _ = fitted
+    (tmp_path / "afile").write_text("mine\n")
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the bootstrap started")
+
+    monkeypatch.setattr(module, "open_pool", no_work)
+    monkeypatch.setattr(type(result.problem.data), "prepare", no_work)
+    with pytest.raises(BikeoptInputError, match=r"^out = .*afile'; expected a folder"):
+        run_bootstrap(result, tmp_path / "afile", 4, spec=ExecutorSpec(workers=1))
+    monkeypatch.setattr(module, "estimate_noise", no_work)
+    assert main(["bootstrap", str(path), "--out", str(tmp_path / "afile")]) == 2
+    assert (tmp_path / "afile").read_text() == "mine\n"

@@ -5,7 +5,8 @@ the same executors as fits (local processes or a Dask cluster). Each finished ch
 atomically to ``OUT/replicates/chunk_<k>.json`` with the digest of the bootstrap's
 specification; a rerun keeps the chunks of the same specification and computes the rest, so a
 bootstrap killed at any moment loses only the chunks in flight. ``OUT/bootstrap.json`` holds the
-specification (fit, noise levels, seed), every replicate and the summary.
+specification (the fit file with its checksums, the fit's problem and settings, the data's
+identity, noise levels, seed), every replicate and the summary.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 
 from bikeopt.batch.executors import ExecutorSpec, open_pool
 from bikeopt.batch.store import durable_write
+from bikeopt.batch.tasks import data_identity
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.bootstrap import BootstrapSpec, replicates, summarize
 from bikeopt.estimation.experiment import Experiment
@@ -28,15 +30,55 @@ from bikeopt.estimation.replay import Replay
 from bikeopt.estimation.result import FitResult, clean, versions
 
 
-def _digest(result: FitResult, noise, seed: int) -> str:
+def _digest(result: FitResult, noise, seed: int, dataset_digest: str) -> str:
+    """The chunks' specification: a change of the fit (problem, estimate, IPOPT settings of the
+    refits), of the noise, the seed or the data's content gives other chunks."""
     text = json.dumps(clean({"problem": result.problem.to_dict(), "estimate": result.estimates,
-                             "noise": noise.to_dict(), "seed": seed}), sort_keys=True)
+                             "ipopt": dict(result.settings.ipopt), "noise": noise.to_dict(),
+                             "seed": seed, "dataset_digest": dataset_digest}), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def fit_source(result: FitResult, fit_file=None) -> dict:
+    """Which stored fit a bootstrap is of: its file, the file's SHA-256 and its own checksum.
+
+    Parameters
+    ----------
+    result : FitResult
+    fit_file : str or Path, optional
+        The JSON the result was read from (None for a result in memory).
+
+    Returns
+    -------
+    dict
+        ``path`` (absolute), ``sha256`` of the file's bytes, and ``result_sha256``, the
+        checksum of its numbers a batch stores (None for a fit saved outside a batch).
+    """
+    batch = result.provenance.get("batch") if isinstance(result.provenance, dict) else None
+    stored = batch.get("result_sha256") if isinstance(batch, dict) else None
+    if fit_file is None:
+        return {"path": None, "sha256": None, "result_sha256": stored}
+    path = Path(fit_file).absolute()
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError as exc:
+        raise BikeoptInputError("fit", str(fit_file), f"a readable fit file ({exc.strerror})"
+                                ) from None
+    return {"path": str(path), "sha256": digest, "result_sha256": stored}
+
+
+def _fitted_digest(result: FitResult):
+    """The dataset digest the fit recorded (provenance or diagnostics), or None."""
+    for where in (result.provenance, result.diagnostics):
+        data = where.get("data") if isinstance(where, dict) else None
+        if isinstance(data, dict) and data.get("dataset_digest"):
+            return data["dataset_digest"]
+    return None
 
 
 def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0,
                   spec: ExecutorSpec | None = None, chunk: int = 10, resume: bool = True,
-                  log=None) -> dict:
+                  log=None, fit_file=None) -> dict:
     """The parametric bootstrap of ``result``, written to ``out``.
 
     Parameters
@@ -57,6 +99,8 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
         Keep chunks of the same specification already in ``out``.
     log : file, optional
         Progress lines (default stderr).
+    fit_file : str or Path, optional
+        The file ``result`` was read from, recorded with its checksum in ``bootstrap.json``.
 
     Returns
     -------
@@ -72,14 +116,22 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
         raise BikeoptInputError("--replicates", replicates_n, "a whole number >= 2")
     if not (isinstance(seed, int) and seed >= 0):
         raise BikeoptInputError("--seed", seed, "a whole number >= 0")
+    out = Path(out)
+    if out.exists() and not out.is_dir():  # before the work, not when the first chunk is done
+        raise BikeoptInputError("out", str(out), "a folder for the bootstrap (this is not one)")
+    source = fit_source(result, fit_file)
     products = problem.data.prepare()
+    fitted = _fitted_digest(result)
+    if fitted is not None and fitted != products.dataset:
+        raise BikeoptInputError("fit", source["path"] or problem.name, "a fit of the data as they"
+                                f" are now (the fit saw dataset digest {fitted[:12]}..., "
+                                f"{problem.data.dataset} now has {products.dataset[:12]}...)")
     cost, _ = problem.build(products)
     theta = np.array([result.estimates[g] for g in cost.free])
     noise = estimate_noise(Replay.of(problem, cost, products), theta, products)
-    digest = _digest(result, noise, seed)
+    digest = _digest(result, noise, seed, products.dataset)
     job = BootstrapSpec(problem=problem, products=products, theta=tuple(map(float, theta)),
                         noise=noise, seed=seed, ipopt=result.settings.ipopt)
-    out = Path(out)
     folder = out / "replicates"
     chunks = [list(range(k, min(k + chunk, replicates_n))) for k in range(0, replicates_n, chunk)]
     rows, todo = {}, []
@@ -112,7 +164,11 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
     ordered = [rows[b] for b in range(replicates_n)]
     summary = summarize(cost.free, theta, ordered)
     content = clean({"fit": problem.name, "estimator": result.estimator, "seed": seed,
-                     "replicates": replicates_n, "noise": noise.to_dict(), "digest": digest,
+                     "replicates": replicates_n, "fit_file": source,
+                     "problem": problem.to_dict(), "settings": result.settings.to_dict(),
+                     "data": {"dataset": problem.data.dataset, "path": products.path,
+                              **data_identity(products)},
+                     "noise": noise.to_dict(), "digest": digest,
                      "summary": summary.to_dict(), "rows": ordered, "versions": versions()})
     durable_write(out / "bootstrap.json", (json.dumps(content, indent=1) + "\n").encode())
     return content
