@@ -160,6 +160,17 @@ def problem_file(name, grid='{"speed": [2.8]}', body="", rider="zero_delay()", d
     return file(name, text)
 
 
+VDROP_FILE = ("from bikeopt.estimation import NonparametricOutputs\n"
+              "from bikeopt.model.riders import vdrop\n"
+              "from bikeopt.thesis.conditions import lateral_problem\n\n"
+              "GRID = {'speed': [2.8]}\n\n\n"
+              "def problem(speed=2.8):\n"
+              "    return lateral_problem(vdrop(), 'haptics-on', speed, table='3.4',\n"
+              "                           data=NonparametricOutputs('data'))\n")
+"""A problem with published values on the tiny dataset: ``identifiability`` does its whole
+analysis on it (the cases below would otherwise be refused for want of ``--at``)."""
+
+
 def fir_folder(damage):
     """``bikeopt fir data --out fo`` in the work folder, then ``damage(folder)``."""
     def make(work):
@@ -386,4 +397,42 @@ CASES = [
          ("file", "nonparametric.npz", "whose SHA-256 fir.json records"),
          steps(problem_file("p.py", data="'data'"), fir_folder(truncate("nonparametric.npz",
                                                                          1000))), data=True),
+    # Output folders of run and reproduce, the figure of identifiability (issue: h11).
+    Case("run-out-under-a-file", ("run", "p.py", "--out", "f.txt/sub"),
+         ("--out", "'f.txt/sub'", "is a regular file"), steps(problem_file("p.py"), file("f.txt"))),
+    Case("run-out-missing-root-folder", ("run", "p.py", "--out", f"{MISSING}/deep/dir"),
+         ("--out", MISSING, "does not exist"), problem_file("p.py"), after=not_created(MISSING)),
+    Case("run-out-link", ("run", "p.py", "--out", "o"), ("--out", "'o'", "symbolic link"),
+         steps(problem_file("p.py"), folder("real"), link("o", "real"))),
+    Case("reproduce-out-file", ("reproduce", "--only", "D.1", "--out", "f.txt"),
+         ("--out", "'f.txt'", "a folder"), file("f.txt")),
+    Case("reproduce-out-missing-root-folder", ("reproduce", "--only", "D.1", "--out",
+                                               f"{MISSING}/deep/dir"),
+         ("--out", MISSING, "does not exist"), after=not_created(MISSING)),
+    Case("identifiability-plot-exists", ("identifiability", "p.py", "--profile", "K_phi",
+                                         "--plot", "P.png"), ("--plot", "'P.png'", "--force"),
+         steps(file("p.py", VDROP_FILE), file("P.png")), data=True),
+    Case("identifiability-plot-format", ("identifiability", "p.py", "--plot", "x.xyz"),
+         ("--plot", "'x.xyz'", ".png"), file("p.py", VDROP_FILE), data=True),
+    Case("identifiability-plot-missing-root-folder", ("identifiability", "p.py", "--plot",
+                                                      f"{MISSING}/deep/P.png"),
+         ("--plot", MISSING, "does not exist"), file("p.py", VDROP_FILE), data=True,
+         after=not_created(MISSING)),
+    Case("bootstrap-replicates-1", ("bootstrap", "fit.json", "--replicates", "1"),
+         ("--replicates", "'1'", "a whole number >= 2"), file("fit.json", "{}")),
+    # Problem files and the options that narrow their grid.
+    Case("run-problem-sys-exit", ("run", "p.py"), ("PROBLEM", "'p.py'", "line 7: SystemExit"),
+         file("p.py", HEAD + "import sys\nsys.exit(3)\n")),
+    Case("run-problem-call-sys-exit", ("run", "p.py"), ("problem()", "{'speed': 2.8}",
+         "SystemExit: 4"), problem_file("p.py", body="import sys\n",
+                                        rider="sys.exit(4)")),
+    Case("bootstrap-out-file", ("bootstrap", "fit.json", "--out", "f.txt"),
+         ("--out", "'f.txt'", "a folder"), steps(file("fit.json", "{}"), file("f.txt"))),
+    Case("data-check-default-unknown", ("data", "check", "default:nope"),
+         ("dataset", "'default:nope'", "default:lateral")),
+    Case("run-speeds-twice", ("run", "p.py", "--speeds", "2.8,2.8"),
+         ("--speeds", "'2.8,2.8'", "different values"), problem_file("p.py")),
+    Case("run-speeds-not-in-data", ("run", "p.py", "--speeds", "3.0"),
+         ("--speeds", "3.0", "2.8"), problem_file("p.py", data="'data'", signature="speed=3.0"),
+         data=True),
 ]

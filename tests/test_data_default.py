@@ -94,3 +94,22 @@ def test_default_steering_dataset(tmp_path):
     assert all(r.duration == 60.0 for r in d)
     low = default_dataset("steering", sample_rate=200, cache=tmp_path, verbose=False)
     assert low.sample_rate == 200.0 and low.runs[0].n_samples == 12_000
+
+
+def test_data_check_accepts_the_default_names_of_the_command_line(tmp_path, monkeypatch,
+                                                                  capsys):
+    """README: the built-in datasets are ``default:lateral`` on the command line; ``data check``
+    took the name for a folder ("expected an existing folder"). It resolves it as problems do
+    (here to a small product, so that the test does not generate the full dataset)."""
+    import bikeopt.estimation.experiment as experiment
+    from bikeopt.cli.main import main
+
+    folder = synthetic_product(TINY, cache=tmp_path, workers=1).folder
+    asked = []
+    monkeypatch.setattr(experiment, "default_dataset_path",
+                        lambda kind, **kw: asked.append(kind) or folder)
+    capsys.readouterr()
+    assert main(["data", "check", "default:lateral"]) == 0
+    out = capsys.readouterr().out
+    assert asked == ["lateral"] and "OK: every run passed validation" in out
+    assert "4.7" in out

@@ -6,7 +6,8 @@ from pathlib import Path
 
 from bikeopt.batch.bootstrap import run_bootstrap
 from bikeopt.batch.executors import ExecutorSpec
-from bikeopt.cli.common import non_negative_int, positive_int
+from bikeopt.cli.common import at_least_two, non_negative_int, positive_int
+from bikeopt.cli.outputs import folder_output
 from bikeopt.estimation.result import FitResult
 
 
@@ -25,13 +26,15 @@ def register(sub) -> None:
                        "interruption.")
     p.add_argument("fit", metavar="FIT.json", help="a result written by 'bikeopt run' "
                    "(OUT/fits/<task>.json)")
-    p.add_argument("--replicates", type=positive_int, default=200,
-                   help="replicates (default 200)")
+    p.add_argument("--replicates", type=at_least_two, default=200,
+                   help="replicates, a whole number >= 2 (default 200)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed (default 0)")
     p.add_argument("--chunk", type=positive_int, default=10,
                    help="replicates per task (default 10; what a kill can lose per worker)")
     p.add_argument("--out", help="output folder (default: beside the fit, "
-                   "<fit>.bootstrap/)")
+                   "<fit>.bootstrap/); it may exist (its chunks are resumed into and its "
+                   "bootstrap.json rewritten), but outside the current folder its parent must "
+                   "exist")
     p.add_argument("--workers", type=positive_int, metavar="N",
                    help="local worker processes (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS|local",
@@ -53,11 +56,11 @@ def run(args) -> int:
     int
         Exit status.
     """
+    out = folder_output(args.out or str(Path(args.fit).with_suffix(".bootstrap")), False)
     result = FitResult.load(args.fit)
-    out = Path(args.out) if args.out else Path(args.fit).with_suffix(".bootstrap")
     content = run_bootstrap(result, out, args.replicates, args.seed,
                             ExecutorSpec(workers=args.workers, scheduler=args.scheduler),
-                            chunk=args.chunk, resume=not args.no_resume)
+                            chunk=args.chunk, resume=not args.no_resume, fit_file=args.fit)
     s = content["summary"]
     print(f"{content['fit']} ({content['estimator']} estimator): {s['n_replicates']} of "
           f"{content['replicates']} replicates converged; remnant "

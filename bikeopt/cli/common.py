@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def expected(text: str, what: str) -> argparse.ArgumentTypeError:
@@ -45,6 +46,31 @@ def float_list(text: str) -> list[float]:
         return [float(part) for part in text.split(",")]
     except ValueError:
         raise expected(text, "a comma-separated list of numbers") from None
+
+
+def distinct_float_list(text: str) -> list[float]:
+    """:func:`float_list` without repeats (options that select grid points, ``--speeds``).
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+
+    Returns
+    -------
+    list of float
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        If a part is not a number or a value is given twice (it would select one grid point
+        twice).
+    """
+    values = float_list(text)
+    twice = next((v for i, v in enumerate(values) if v in values[:i]), None)
+    if twice is not None:
+        raise expected(text, f"different values ({twice:g} is given twice)")
+    return values
 
 
 def speed_range(text: str) -> tuple[float, float, float]:
@@ -95,6 +121,25 @@ def names(text: str) -> tuple[str, ...]:
     return parts
 
 
+def distinct_names(text: str) -> tuple[str, ...]:
+    """:func:`names` without repeats (options that select grid points, ``--conditions``).
+
+    Parameters
+    ----------
+    text : str
+        The option's value as typed.
+
+    Returns
+    -------
+    tuple of str
+    """
+    parts = names(text)
+    twice = next((p for i, p in enumerate(parts) if p in parts[:i]), None)
+    if twice is not None:
+        raise expected(text, f"different names ({twice!r} is given twice)")
+    return parts
+
+
 def _integer(text: str, low: int, what: str) -> int:
     try:
         value = int(text)
@@ -120,6 +165,21 @@ def positive_int(text: str) -> int:
     return _integer(text, 1, "a whole number >= 1")
 
 
+def at_least_two(text: str) -> int:
+    """A whole number >= 2 (bootstrap replicates: one gives no spread).
+
+    Parameters
+    ----------
+    text : str
+        The option's value as typed.
+
+    Returns
+    -------
+    int
+    """
+    return _integer(text, 2, "a whole number >= 2")
+
+
 def non_negative_int(text: str) -> int:
     """A whole number >= 0 (seeds).
 
@@ -133,3 +193,54 @@ def non_negative_int(text: str) -> int:
     int
     """
     return _integer(text, 0, "a whole number >= 0")
+
+
+def check_data_speeds(tasks, speeds, field: str = "--speeds") -> None:
+    """Refuse requested speeds at which a task's dataset has no run, before the batch starts.
+
+    Without this check such a task fails in its worker after the data were prepared, and the
+    batch ends with a recorded failure (exit 1) instead of a named error. Only the speeds the
+    data have are compared (from the manifest, or from the settings of a built-in
+    ``default:KIND`` dataset, which is not generated for this); which rider and condition have
+    runs at a speed is still checked by the task itself.
+
+    Parameters
+    ----------
+    tasks : sequence of Task
+        The batch (:func:`bikeopt.batch.tasks.expand`).
+    speeds : sequence of float or None
+        The option's values [m/s]; None checks nothing.
+    field : str
+        The option's name, for the error.
+
+    Raises
+    ------
+    BikeoptInputError
+        Naming ``field``, the requested speeds and the speeds of the dataset.
+    """
+    if not speeds:
+        return
+    from bikeopt.data.manifest import read_manifest
+    from bikeopt.data.synthetic import default_settings
+    from bikeopt.errors import BikeoptInputError
+    from bikeopt.estimation.experiment import SPEED_MATCH, Experiment, dataset_path
+
+    known = {}
+    for task in tasks:
+        data = task.problem.data
+        if not isinstance(data, Experiment):
+            continue
+        if data.dataset not in known:
+            kind = data.dataset.partition(":")[2]
+            if (data.dataset.startswith("default:") and kind in ("lateral", "steering")
+                    and not Path(data.dataset).exists()):
+                known[data.dataset] = sorted(set(default_settings(kind).speeds))
+            else:
+                folder = dataset_path(data.dataset)
+                known[data.dataset] = sorted({r.speed for r in read_manifest(folder).runs})
+        have = known[data.dataset]
+        if not any(abs(task.problem.speed - v) < SPEED_MATCH for v in have):
+            raise BikeoptInputError(field, ",".join(map(str, speeds)), "speeds of the data: "
+                                    f"dataset {data.dataset} has runs at "
+                                    f"{', '.join(f'{v:g}' for v in have)} m/s (none at "
+                                    f"{task.problem.speed:g} m/s)")

@@ -53,7 +53,9 @@ def register(sub) -> None:
     c = cmds.add_parser("check", help="validate a dataset and print a summary",
                         description="Validate every run of a dataset folder and print riders, "
                                     "speeds, conditions, durations and perturbation counts.")
-    c.add_argument("dir", metavar="DIR", help="dataset folder (holding manifest.json)")
+    c.add_argument("dir", metavar="DIR", help="dataset folder (holding manifest.json), or "
+                   "default:lateral / default:steering for a built-in dataset (generated into "
+                   "the cache on first use, as 'bikeopt run' does)")
     c.add_argument("--no-checksums", action="store_true",
                    help="skip the SHA-256 check of files against the manifest")
     c.set_defaults(func=run_check)
@@ -148,10 +150,16 @@ def run_check(args) -> int:
     BikeoptInputError
         For a missing or invalid manifest.
     """
+    from pathlib import Path
+
     from bikeopt.data.loader import check_dataset
     from bikeopt.data.summary import summary_text
+    from bikeopt.estimation.experiment import dataset_path
 
-    report = check_dataset(args.dir, verify_checksums=not args.no_checksums)
+    folder = args.dir
+    if folder.startswith("default:") and not Path(folder).exists():  # as problems name data
+        folder = dataset_path(folder)
+    report = check_dataset(folder, verify_checksums=not args.no_checksums)
     if report.dataset is not None and report.dataset.runs:
         print(summary_text(report.dataset))
     if report.ok:

@@ -17,6 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from bikeopt.cli.common import names, non_negative_int
+from bikeopt.cli.outputs import add_force, plot_output, policy
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.assess import (
     assess,
@@ -78,7 +79,9 @@ def register(sub) -> None:
                    "K_deltadot+K_int_deltadot-0.129*K_delta (repeatable)")
     p.add_argument("--profile", type=names, metavar="G1,G2", help="profile these gains "
                    "(default with --plot: every gain with a finite std)")
-    p.add_argument("--plot", metavar="FILE.png", help="draw the eigen-directions and profiles")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the eigen-directions and profiles "
+                   "(any format matplotlib writes: .png, .pdf, .svg, ...)")
+    add_force(p, "the --plot file")
     p.add_argument("--fir", metavar="DIR", help="FIR results written by 'bikeopt fir'")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -180,6 +183,7 @@ def run(args) -> int:
     int
         Exit status (0).
     """
+    plot = plot_output(args.plot, args.force)  # before the work, which can take minutes
     if not 0 < args.threshold:
         raise BikeoptInputError("--threshold", args.threshold, "a relative std > 0")
     sigma = _noise_std(args.noise_std)
@@ -220,7 +224,8 @@ def run(args) -> int:
     if args.plot:
         from bikeopt.plots import save
         from bikeopt.plots.identifiability import identifiability_figure
-        save(identifiability_figure(result, curves, title=problem.name), args.plot)
+        with policy(args):
+            save(identifiability_figure(result, curves, title=problem.name), plot)
     if args.json:
         out = {"problem": problem.name, "estimator": problem.estimator,
                "grid_point": grid_point, "point_source": "--at" if at else "published",

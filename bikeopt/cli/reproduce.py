@@ -6,6 +6,7 @@ import sys
 
 from bikeopt.batch.executors import ExecutorSpec
 from bikeopt.cli.common import positive_int
+from bikeopt.cli.outputs import folder_output
 from bikeopt.runtime import available_cores
 from bikeopt.thesis import reproduction as report
 
@@ -27,7 +28,9 @@ def register(sub) -> None:
     p.add_argument("--problems", help="folder of the thesis's problem files (default: the "
                    "ones installed with bikeopt, bikeopt.problems)")
     p.add_argument("--out", default="results/reproduction",
-                   help="output folder (default results/reproduction)")
+                   help="output folder (default results/reproduction); it may exist (its fits "
+                   "are resumed into and its tables and report rewritten), but outside the "
+                   "current folder its parent must exist")
     p.add_argument("--only", metavar="LIST",
                    help="comma-separated tables (3.4,D.1) or problem file stems to include")
     p.add_argument("--workers", type=positive_int, metavar="N",
@@ -64,6 +67,8 @@ def run(args) -> int:
     int
         Exit status: 1 if a task of this run failed, else 0.
     """
+    if not args.status:  # --status only reads
+        folder_output(args.out, False)
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
     changes = {"starts": args.starts} if args.starts is not None else None

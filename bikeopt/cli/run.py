@@ -16,7 +16,16 @@ from bikeopt.batch.executors import ExecutorSpec
 from bikeopt.batch.outputs import fit_lines, write_outputs
 from bikeopt.batch.runner import run_batch
 from bikeopt.batch.tasks import expand
-from bikeopt.cli.common import expected, float_list, names, non_negative_int, positive_int
+from bikeopt.cli.common import (
+    check_data_speeds,
+    distinct_float_list,
+    distinct_names,
+    expected,
+    names,
+    non_negative_int,
+    positive_int,
+)
+from bikeopt.cli.outputs import folder_output
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.problem import ESTIMATORS
@@ -62,12 +71,13 @@ def register(sub) -> None:
                        "result per fit, tables like Tables 3.2-3.4 / 4.1 (CSV and Markdown) "
                        "and figures.")
     p.add_argument("problem", metavar="PROBLEM.py")
-    p.add_argument("--speeds", type=float_list, metavar="V1,V2,...",
-                   help="only these speeds [m/s]")
-    p.add_argument("--conditions", type=names, metavar="C1,C2", help="only these conditions")
-    p.add_argument("--riders", type=names, metavar="R1,R2",
+    p.add_argument("--speeds", type=distinct_float_list, metavar="V1,V2,...",
+                   help="only these speeds [m/s] (speeds the problems' data have)")
+    p.add_argument("--conditions", type=distinct_names, metavar="C1,C2",
+                   help="only these conditions")
+    p.add_argument("--riders", type=distinct_names, metavar="R1,R2",
                    help="only these riders (grids with riders)")
-    p.add_argument("--models", type=names, metavar="M1,M2",
+    p.add_argument("--models", type=distinct_names, metavar="M1,M2",
                    help="only these rider models (grids with models)")
     p.add_argument("--estimator", type=estimator_list, metavar="E1,E2",
                    help="fit with these estimators instead of the problem's own: "
@@ -78,7 +88,9 @@ def register(sub) -> None:
                    "problem file's SETTINGS)")
     p.add_argument("--fir", metavar="DIR", help="use the FIR results in DIR (written by "
                    "'bikeopt fir' for the problems' dataset) instead of computing them")
-    p.add_argument("--out", help="output folder (default results/runs/<problem file name>)")
+    p.add_argument("--out", help="output folder (default results/runs/<problem file name>); "
+                   "it may exist (its fits are resumed into and its tables rewritten), but "
+                   "outside the current folder its parent must exist")
     p.add_argument("--resume", action="store_true",
                    help="keep fits whose stored result is valid and of the same problem, "
                    "settings and data; redo missing, failed, corrupt or outdated ones")
@@ -140,9 +152,8 @@ def run(args) -> int:
     """
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     pfile, tasks = tasks_of(args)
-    out = Path(args.out or Path("results") / "runs" / pfile.path.stem)
-    if out.exists() and not out.is_dir():
-        raise BikeoptInputError("--out", str(out), "a folder for the batch (this is a file)")
+    out = folder_output(str(args.out or Path("results") / "runs" / pfile.path.stem), False)
+    check_data_speeds(tasks, args.speeds)
     summary = run_batch(tasks, out, spec, resume=args.resume, progress=not args.no_progress)
     paths = write_outputs(summary.results, out, figures=not args.no_figures)
     unconverged = [r for r in summary.results if not r.succeeded]
