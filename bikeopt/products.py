@@ -5,7 +5,8 @@ non-parametric outputs, compiled step maps) is a *product*: a folder below
 ``<cache>/products/<kind>/`` named by the SHA-256 key of
 
 - the product kind and its format version,
-- the bikeopt version,
+- the bikeopt code identity (:func:`bikeopt.runtime.code_identity`: the version and a digest
+  of bikeopt's source, so a product made by other code is never reused),
 - its inputs: content hashes of the data it was made from and every setting that shapes it
   (a JSON-serialisable dict given by the caller).
 
@@ -30,9 +31,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bikeopt import __version__
 from bikeopt.errors import BikeoptInputError
-from bikeopt.runtime import cache_root
+from bikeopt.runtime import cache_root, code_identity
 
 RECORD = "product.json"
 """The record of a product folder."""
@@ -71,8 +71,8 @@ def product_key(kind: str, inputs: dict) -> str:
     str
         64 hexadecimal digits.
     """
-    return hashlib.sha256(canonical_json({"format": FORMAT, "kind": kind, "bikeopt": __version__,
-                                          "inputs": inputs})).hexdigest()
+    record = {"format": FORMAT, "kind": kind, "bikeopt": code_identity(), "inputs": inputs}
+    return hashlib.sha256(canonical_json(record)).hexdigest()
 
 
 MEMO_MIN_BYTES = 1 << 20
@@ -161,7 +161,7 @@ class Product:
     ----------
     kind : str
     key : str
-        SHA-256 of kind, format, bikeopt version and inputs.
+        SHA-256 of kind, format, bikeopt code identity and inputs.
     folder : Path
     inputs : dict
         What it was made from.
@@ -250,10 +250,28 @@ def verify(folder, kind: str, key: str) -> tuple[Product | None, str]:
     return Product(kind, key, folder, dict(record.get("inputs", {})), files), ""
 
 
+def find(kind: str, inputs: dict, *, root=None) -> Product | None:
+    """The verified product of ``kind`` made from ``inputs`` if it exists; nothing is built.
+
+    Parameters
+    ----------
+    kind : str
+    inputs : dict
+    root : str or Path, optional
+        Cache folder (default :func:`bikeopt.runtime.cache_root`).
+
+    Returns
+    -------
+    Product or None
+    """
+    key = product_key(kind, inputs)
+    return verify(folder_of(kind, key, root), kind, key)[0]
+
+
 def _seal(tmp: Path, kind: str, key: str, inputs: dict) -> None:
     files = {p.relative_to(tmp).as_posix(): file_sha256(p)
              for p in sorted(tmp.rglob("*")) if p.is_file()}
-    record = {"kind": kind, "key": key, "bikeopt": __version__, "format": FORMAT,
+    record = {"kind": kind, "key": key, "bikeopt": code_identity(), "format": FORMAT,
               "inputs": inputs, "files": files}
     (tmp / RECORD).write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
 

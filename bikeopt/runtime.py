@@ -1,19 +1,27 @@
-"""Where bikeopt keeps its derived files, and how many BLAS threads it runs with.
+"""Where bikeopt keeps its derived files, how many BLAS threads it runs with, which code it is.
 
-One place for the two process-wide settings:
+One place for the process-wide facts:
 
 - the cache folder (:func:`cache_root`): ``$BIKEOPT_CACHE`` if set, else ``~/.cache/bikeopt``;
   generated datasets, data products and compiled step maps live below it;
 - BLAS threads (:func:`single_blas_thread`): bikeopt's arrays are long vectors where a threaded
   BLAS only adds overhead (a 12,000-sample dot product took 11 ms instead of 2 us on a loaded
   2-core machine), and bikeopt parallelises over processes instead. The ``bikeopt`` command sets
-  one thread before NumPy is imported; worker processes inherit the setting.
+  one thread before NumPy is imported; worker processes inherit the setting;
+- the code identity (:func:`code_identity`): the version plus a SHA-256 of bikeopt's own source
+  files. ``__version__`` alone stays the same while the code changes, so it cannot tell a stored
+  fit or a cached product made by other code; the identity is part of every product's key and
+  of every fit's provenance, and ``bikeopt run --resume`` refits what other code made.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 from pathlib import Path
+
+from bikeopt import __version__
 
 CACHE_VARIABLE = "BIKEOPT_CACHE"
 """Environment variable naming the cache folder."""
@@ -61,3 +69,42 @@ def available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+def source_digest(package=None) -> str:
+    """SHA-256 over the sorted relative paths and contents of a package's ``.py`` files.
+
+    Parameters
+    ----------
+    package : str or Path, optional
+        The package folder (default: the folder of the bikeopt being run, installed or
+        editable: the same files either way). Byte-compiled caches are not read.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    root = Path(package) if package is not None else Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for rel in sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
+                      if "__pycache__" not in p.parts):
+        data = (root / rel).read_bytes()
+        # Name and length first, so no two different file sets give the same stream.
+        digest.update(f"{rel}\0{len(data)}\0".encode())
+        digest.update(data)
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def code_identity() -> str:
+    """Which bikeopt code this process runs: ``<version>+<source_digest()>``.
+
+    Computed once per process (the source is read at the first call).
+
+    Returns
+    -------
+    str
+        E.g. ``0.1.0+3f5a...`` (the version, ``+``, 64 hexadecimal digits).
+    """
+    return f"{__version__}+{source_digest()}"

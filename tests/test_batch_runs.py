@@ -280,3 +280,26 @@ def test_a_result_fitted_to_other_data_is_out_of_date(data, reference):
     # Another dataset content has another digest.
     check = store.check(task, "0" * 64)
     assert check.state == "changed" and "other data" in check.reason
+
+
+def test_a_result_fitted_by_other_code_is_out_of_date(data, reference, tmp_path):
+    from bikeopt.batch import TaskStore
+    from bikeopt.runtime import code_identity
+
+    task = expand(load_problem_file(write_problem(reference["out"].parent / "tiny.py", data)),
+                  figure=False)[0]
+    shutil.copytree(reference["out"] / "fits", tmp_path / "out" / "fits")
+    store = TaskStore(tmp_path / "out")
+    assert store.check(task).state == "done"
+    path = store.result_path(task.task_id)
+    record = json.loads(path.read_text())
+    assert record["provenance"]["versions"]["bikeopt_code"] == code_identity()
+    # The same version string, other source (what an edit of bikeopt does).
+    record["provenance"]["versions"]["bikeopt_code"] = code_identity()[:-64] + "0" * 64
+    path.write_text(json.dumps(record))
+    check = store.check(task)
+    assert check.state == "changed" and "other bikeopt code" in check.reason
+    # A fit from before code identities were recorded is out of date too.
+    del record["provenance"]["versions"]["bikeopt_code"]
+    path.write_text(json.dumps(record))
+    assert store.check(task).state == "changed"

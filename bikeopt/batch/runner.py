@@ -146,6 +146,44 @@ def prepare_data(tasks, progress: bool | None = None) -> list:
     return out
 
 
+def data_identities(tasks, log=sys.stderr) -> dict:
+    """The data digests of tasks whose workers prepare their own data, read here for resume.
+
+    Where the data are not prepared in this process (a remote scheduler), the stored fits are
+    still compared with the data as this machine reads them: the dataset's content digest and
+    the digest of a given ``fir`` folder (:meth:`Experiment.identity`; no dataset is generated
+    and no FIR step run). A dataset this machine cannot read is reported: changes of its data
+    go undetected for those tasks.
+
+    Parameters
+    ----------
+    tasks : sequence of Task
+    log : file
+        Where an unreadable dataset is reported.
+
+    Returns
+    -------
+    dict
+        ``id(task) -> (dataset_digest, fir_digest)`` for the tasks whose data could be read.
+    """
+    seen, unreadable = {}, {}
+    for t in tasks:
+        data = t.problem.data
+        if not isinstance(data, Experiment) or t.products is not None or data in seen:
+            continue
+        try:
+            seen[data] = data.identity()
+        except (BikeoptInputError, OSError) as exc:
+            seen[data] = None
+            unreadable[data] = exc
+    for data, exc in unreadable.items():
+        n = sum(t.problem.data == data for t in tasks)
+        print(f"bikeopt: warning: the dataset {data.dataset} cannot be read here ({exc}); "
+              f"--resume does not detect changes of its data for {n} task(s)", file=log)
+    return {id(t): seen[t.problem.data] for t in tasks
+            if isinstance(t.problem.data, Experiment) and seen.get(t.problem.data) is not None}
+
+
 def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False,
               progress: bool = True, log=sys.stderr, prepare: bool = True) -> BatchSummary:
     """Run ``tasks``, persisting each one under ``out`` as it finishes.
@@ -166,8 +204,9 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
     log : file
         Where reports of corrupt files and the progress bar go.
     prepare : bool
-        Prepare the data in this process first (dataset digests, FIR results) and refit stored
-        results of other data (local executors only: remote workers prepare their own).
+        Prepare the data in this process first (dataset digests, FIR results; local executors
+        only: remote workers prepare their own). Stored results of other data or FIR results
+        are refitted either way (:func:`data_identities` where the data are not prepared).
 
     Returns
     -------
@@ -191,6 +230,7 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
     """:func:`run_batch` once its local pool, if any, is started (``pool`` or None)."""
     if prepare and spec.local_machine:
         tasks = prepare_data(tasks, progress=None if progress else False)
+    known = data_identities(tasks, log) if resume else {}
     unique = list({id(s): s for s in store_list}.values())
     # Ids are file names: unique within a folder; qualified by the folder when there are many.
     labels = [t.task_id if len(unique) == 1 else f"{s.out.name}/{t.task_id}"
@@ -205,7 +245,7 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
         for store in unique:
             locks.enter_context(store.lock())
             store.clean_temporaries()
-        results, todo, redone = _resumable(tasks, stores, label, resume, log)
+        results, todo, redone = _resumable(tasks, stores, label, resume, log, known)
         resumed = len(results)
         failed = {}
         if todo:
@@ -251,14 +291,19 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
     return summary
 
 
-def _resumable(tasks, stores, label, resume, log):
-    """Stored results to keep and tasks to run: ``(results by label, todo, redone)``."""
+def _resumable(tasks, stores, label, resume, log, known):
+    """Stored results to keep and tasks to run: ``(results by label, todo, redone)``.
+
+    ``known``: ``id(task) -> (dataset digest, FIR digest)`` of tasks not prepared here.
+    """
     results, todo, redone = {}, [], []
     for t in tasks:
         if not resume:
             todo.append(t)
             continue
-        check = stores[id(t)].check(t, t.products.dataset if t.products else None)
+        digests = ((t.products.dataset, t.products.fir_digest) if t.products
+                   else known.get(id(t), (None, None)))
+        check = stores[id(t)].check(t, *digests)
         if check.state == "done":
             results[label[id(t)]] = check.result
             continue

@@ -28,10 +28,10 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from bikeopt import __version__
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.result import FitResult, clean
 from bikeopt.io import atomic_write_bytes
+from bikeopt.runtime import code_identity
 
 TIMING_KEYS = ("wall_seconds", "interval_seconds", "multistart_seconds")
 """Diagnostics that depend on the machine, left out of the checksum."""
@@ -108,8 +108,8 @@ class Check:
     ----------
     state : {"done", "missing", "corrupt", "changed"}
         ``corrupt``: unreadable, truncated or failing its checksum; ``changed``: a valid result
-        of a different problem (the problem file or the options changed since) or of other
-        data.
+        of a different problem (the problem file or the options changed since), of other data
+        or FIR results, or made by other bikeopt code.
     reason : str
     result : FitResult or None
         The stored result when ``done``.
@@ -176,7 +176,8 @@ class TaskStore:
         """
         return self.figures / f"fit_{task_id}.png"
 
-    def check(self, task, dataset_digest: str | None = None) -> Check:
+    def check(self, task, dataset_digest: str | None = None,
+              fir_digest: str | None = None) -> Check:
         """Whether ``task`` has a valid stored result (see :class:`Check`).
 
         Parameters
@@ -184,7 +185,12 @@ class TaskStore:
         task : Task
         dataset_digest : str, optional
             The current content digest of the task's dataset; a result fitted to other data is
-            ``changed``.
+            ``changed``. None: not known, not compared.
+        fir_digest : str, optional
+            The current digest of the FIR results the task would use
+            (:attr:`~bikeopt.nonparametric.store.FirResults.digest`); a result fitted to other
+            FIR results (recomputed since, or none recorded) is ``changed``. None or "": not
+            known, not compared.
 
         Returns
         -------
@@ -213,8 +219,17 @@ class TaskStore:
         if dataset_digest is not None and seen != dataset_digest:
             return Check("changed", "it was fitted to other data (the dataset's content "
                          "changed since)")
-        if raw.get("provenance", {}).get("versions", {}).get("bikeopt") != __version__:
-            return Check("changed", "it was fitted by another bikeopt version")
+        seen_fir = ((raw.get("provenance") or {}).get("data") or {}).get("fir_digest")
+        if fir_digest and seen_fir != fir_digest:
+            folder = ((raw.get("provenance") or {}).get("data") or {}).get("fir_folder", "")
+            return Check("changed", f"it was fitted to other FIR results (the fir.json of "
+                         f"{folder or 'its FIR folder'} changed since: computed again?)"
+                         if seen_fir else "it records no digest of the FIR results it used")
+        code = ((raw.get("provenance") or {}).get("versions") or {}).get("bikeopt_code")
+        if code != code_identity():
+            return Check("changed", f"it was fitted by other bikeopt code ({_short(code)}, "
+                         f"this is {_short(code_identity())}: bikeopt's version or source "
+                         "changed since)")
         return Check("done", "", result)
 
     def save_result(self, task, result: dict, outcome=None) -> Path:
@@ -324,6 +339,14 @@ class TaskStore:
             yield self
         finally:
             fh.close()
+
+
+def _short(code) -> str:
+    """A code identity as ``<version>+<12 hex digits>`` for messages."""
+    if not isinstance(code, str):
+        return "no code identity recorded"
+    version, _, digest = code.partition("+")
+    return f"{version}+{digest[:12]}"
 
 
 def _alive(pid: int) -> bool:

@@ -238,7 +238,7 @@ def execute(task: Task) -> Outcome:
 
 
 def data_identity(products: DataProducts | None) -> dict:
-    """Which data a fit saw: the dataset's content digest and the FIR results folder.
+    """Which data a fit saw: the dataset's content digest, the FIR results folder and digest.
 
     Parameters
     ----------
@@ -247,11 +247,13 @@ def data_identity(products: DataProducts | None) -> dict:
     Returns
     -------
     dict
-        Empty for in-memory data.
+        Empty for in-memory data; ``fir_digest`` is :attr:`FirResults.digest
+        <bikeopt.nonparametric.store.FirResults.digest>` (SHA-256 of the ``fir.json`` used).
     """
     if products is None:
         return {}
-    return {"dataset_digest": products.dataset, "fir_folder": products.fir}
+    return {"dataset_digest": products.dataset, "fir_folder": products.fir,
+            "fir_digest": products.fir_digest}
 
 
 def fit_figure_png(task: Task, cost, result, products) -> bytes:

@@ -13,6 +13,7 @@ import json
 import re
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -163,7 +164,9 @@ def _problem(args):
     if args.estimator:
         problem = problem.with_estimator(args.estimator)
     if args.fir:
-        problem = problem.with_changes(data=replace(problem.data, fir=args.fir))
+        # Absolute, as bikeopt run stores it (the analysis may be reread from elsewhere).
+        problem = problem.with_changes(data=replace(problem.data,
+                                                    fir=str(Path(args.fir).resolve())))
     return problem, point
 
 

@@ -119,8 +119,10 @@ def tasks_of(args):
     tasks = expand(pfile, overrides, changes, figure=not args.no_figures,
                    provenance={"command": " ".join(sys.argv)}, estimators=args.estimator)
     if args.fir:
+        # Absolute: the fits record it, and bootstrap or resume may run from another folder.
+        fir = str(Path(args.fir).resolve())
         tasks = [replace(t, problem=t.problem.with_changes(data=replace(t.problem.data,
-                                                                        fir=args.fir)))
+                                                                        fir=fir)))
                  if isinstance(t.problem.data, Experiment) else t for t in tasks]
     return pfile, tasks
 

@@ -31,11 +31,12 @@ from bikeopt.data.synthsettings import (
     default_settings,
 )
 from bikeopt.data.writer import TRUTH_DIR, DatasetWriter
-from bikeopt.products import Product, obtain
+from bikeopt.errors import BikeoptInputError
+from bikeopt.products import Product, find, obtain
 
 
 def synthetic_product(settings: SynthSettings, *, cache=None, workers: int | None = None,
-                      verbose: bool = True) -> Product:
+                      verbose: bool = True, generate: bool = True) -> Product:
     """The generated dataset of ``settings`` as a verified product (generated if needed).
 
     Parameters
@@ -47,6 +48,8 @@ def synthetic_product(settings: SynthSettings, *, cache=None, workers: int | Non
         Processes for a (re)generation; default :func:`default_workers`.
     verbose : bool
         Say on stderr when the dataset is generated (it takes tens of seconds).
+    generate : bool
+        False: only a dataset already in the cache, else a :class:`BikeoptInputError`.
 
     Returns
     -------
@@ -55,6 +58,12 @@ def synthetic_product(settings: SynthSettings, *, cache=None, workers: int | Non
     """
     inputs = {"generator": GENERATOR, "version": GENERATOR_VERSION,
               "settings": settings.to_json()}
+    if not generate:
+        found = find("synthetic", inputs, root=cache)
+        if found is None:
+            raise BikeoptInputError("dataset", f"default:{settings.kind}", "a built-in dataset "
+                                    "already generated in this machine's cache")
+        return found
 
     def make(folder: Path) -> None:
         if verbose:
@@ -137,7 +146,8 @@ def default_dataset(kind: str = "lateral", sample_rate: float | None = None, *, 
 
 
 def default_dataset_path(kind: str = "lateral", sample_rate: float | None = None, *,
-                         cache=None, workers: int | None = None, verbose: bool = True) -> Path:
+                         cache=None, workers: int | None = None, verbose: bool = True,
+                         generate: bool = True) -> Path:
     """Folder of a built-in dataset (verified, generated if needed), without loading it.
 
     Parameters
@@ -148,13 +158,16 @@ def default_dataset_path(kind: str = "lateral", sample_rate: float | None = None
     cache : str or Path, optional
     workers : int, optional
     verbose : bool
+    generate : bool
+        False: only a dataset (at the recording rate) already in the cache.
 
     Returns
     -------
     Path
     """
     settings = default_settings(kind)
-    path = synthetic_product(settings, cache=cache, workers=workers, verbose=verbose).folder
+    path = synthetic_product(settings, cache=cache, workers=workers, verbose=verbose,
+                             generate=generate).folder
     if sample_rate is None or float(sample_rate) == settings.sample_rate:
         return path
     return resampled_product(path, sample_rate, cache=cache).folder

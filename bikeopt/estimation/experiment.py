@@ -47,20 +47,26 @@ class DataProducts:
     path : str
         Dataset folder.
     fir : str
-        Folder of its FIR results (cache product or ``bikeopt fir`` output).
+        Folder of its FIR results (cache product or ``bikeopt fir`` output), absolute.
+    fir_digest : str
+        :attr:`FirResults.digest` of those results ("" when not known); a worker refuses
+        results that changed since.
     """
 
     dataset: str
     path: str
     fir: str
+    fir_digest: str = ""
 
 
-def dataset_path(name: str) -> Path:
+def dataset_path(name: str, generate: bool = True) -> Path:
     """The folder of a dataset named ``default:KIND`` or by its path.
 
     Parameters
     ----------
     name : str
+    generate : bool
+        False: a built-in dataset only if it is in the cache already (else an input error).
 
     Returns
     -------
@@ -71,7 +77,7 @@ def dataset_path(name: str) -> Path:
         if kind not in ("lateral", "steering"):
             raise BikeoptInputError("dataset", name, "default:lateral, default:steering or a "
                                     "dataset folder")
-        return default_dataset_path(kind)
+        return default_dataset_path(kind, generate=generate)
     path = Path(name)
     if not (path / "manifest.json").is_file():
         raise BikeoptInputError("dataset", name, "a dataset folder holding manifest.json, "
@@ -150,10 +156,34 @@ class Experiment:
             # batch before it starts rather than failing every task.
             for name in ("irfs.npz", "nonparametric.npz"):
                 given.file(name)
-            fir = given.folder
         else:
-            fir = fir_results(path, digest=digest, progress=progress).folder
-        return DataProducts(dataset=digest, path=str(path), fir=str(fir))
+            given = fir_results(path, digest=digest, progress=progress)
+        return DataProducts(dataset=digest, path=str(path), fir=str(given.folder.resolve()),
+                            fir_digest=given.digest)
+
+    def identity(self) -> tuple[str, str]:
+        """The dataset's content digest and the given FIR results' digest, computing nothing.
+
+        For the resume check where the workers prepare their own data (a remote scheduler):
+        no dataset is generated and no FIR step run here.
+
+        Returns
+        -------
+        dataset_digest : str
+        fir_digest : str
+            :attr:`FirResults.digest` of :attr:`fir`; "" when the FIR results come from the
+            cache (keyed by the dataset digest, the settings and the code identity, all
+            compared on resume).
+
+        Raises
+        ------
+        BikeoptInputError
+            If the dataset (or the ``fir`` folder) cannot be read on this machine.
+        """
+        path = dataset_path(self.dataset, generate=False)
+        digest = dataset_digest(path)
+        fir = FirResults.open(self.fir).digest if self.fir is not None else ""
+        return digest, fir
 
     def load(self, speed: float, channels, products: DataProducts | None = None,
              rate: float = 200.0) -> tuple[list[FitRun], dict]:
@@ -178,6 +208,10 @@ class Experiment:
         """
         products = products or self.prepare()
         fir = FirResults.open(products.fir, products.dataset)
+        if products.fir_digest and fir.digest != products.fir_digest:
+            raise BikeoptInputError("fir", products.fir, "the FIR results prepared for this "
+                                    "fit (its fir.json changed after the data were prepared: "
+                                    "computed again meanwhile?)")
         rider, chosen = self._choose(fir.summary, speed)
         runs = [self._fit_run(fir, products, r, channels, rate) for r in chosen]
         info = {"dataset": self.dataset, "dataset_digest": products.dataset,

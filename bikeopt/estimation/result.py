@@ -16,14 +16,17 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.settings import FitSettings
 from bikeopt.io import write_json
+from bikeopt.runtime import code_identity
 
 NAN_FIELDS = ("cv_thesis", "cv_asymptotic", "std_asymptotic", "std_thesis", "vaf")
 """Fields whose values may be NaN (stored as null in JSON)."""
 
 
 def versions() -> dict:
-    """Versions of bikeopt and the libraries that shape its numbers."""
-    return {"bikeopt": __version__, "casadi": casadi.__version__, "numpy": numpy.__version__,
+    """Versions of bikeopt (``bikeopt_code``: :func:`bikeopt.runtime.code_identity`) and of the
+    libraries that shape its numbers."""
+    return {"bikeopt": __version__, "bikeopt_code": code_identity(),
+            "casadi": casadi.__version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}
 
 

@@ -12,6 +12,7 @@ recorded hash when it is first read, so a truncated or edited file is named, nev
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 from dataclasses import dataclass, field
@@ -41,10 +42,14 @@ class FirResults:
     folder : Path
     summary : dict
         The parsed ``fir.json``.
+    digest : str
+        SHA-256 of ``fir.json``'s bytes: it records the settings, the dataset and each array
+        file's SHA-256 (checked when read), so it identifies the results whole.
     """
 
     folder: Path
     summary: dict
+    digest: str = ""
     _checked: set = field(default_factory=set, init=False, repr=False, compare=False)
 
     @classmethod
@@ -67,7 +72,8 @@ class FirResults:
             raise BikeoptInputError("fir", str(folder), "a folder written by 'bikeopt fir' "
                                     f"(it has no {SUMMARY})")
         try:
-            summary = json.loads(path.read_text())
+            raw = path.read_bytes()
+            summary = json.loads(raw)
             recorded = summary["dataset"].get("digest")
         except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError,
                 AttributeError) as exc:
@@ -78,7 +84,7 @@ class FirResults:
             raise BikeoptInputError("fir", str(folder), f"FIR results of the dataset fitted "
                                     f"(content digest {dataset[:16]}...); these come from "
                                     f"{(recorded or 'an unrecorded dataset')[:16]}...")
-        return cls(folder, summary)
+        return cls(folder, summary, hashlib.sha256(raw).hexdigest())
 
     @property
     def dataset_digest(self) -> str | None:
