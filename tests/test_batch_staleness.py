@@ -201,3 +201,31 @@ def test_a_dataset_this_machine_cannot_read_is_reported_on_remote_resume(tmp_pat
     assert "on-the-cluster cannot be read here" in log.getvalue()
     assert "does not detect changes of its data for 1 task" in log.getvalue()
     assert len(summary.failed) == 1  # nor can the stand-in worker: the task fails, no crash
+
+
+# -- figures and tables of earlier runs ------------------------------------------------------
+
+def test_figures_and_tables_of_an_earlier_run_do_not_survive_a_refit(dataset, tmp_path):
+    (tmp_path / "p.py").write_text(PROBLEM.format(dataset=str(dataset)))
+    out = tmp_path / "out"
+    run = ["run", str(tmp_path / "p.py"), "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main([*run, "--estimator", "thesis,oe-measured"]) == 0
+    figures = out / "figures"
+    assert {p.name for p in out.glob("table_*.md")} == {"table_zero_delay__thesis.md",
+                                                        "table_zero_delay__oe-measured.md"}
+    assert (figures / f"fit_{TASK}.png").is_file()
+    assert len(list(figures.glob("gains_vs_speed_zero_delay__*.png"))) == 2
+    own = {"table_notes.txt": "mine", "figures/sketch.png": "mine", "notes.md": "mine"}
+    for name, text in own.items():
+        (out / name).write_text(text)
+    others = sorted(p.name for p in figures.glob("fit_*oe-measured*.png"))
+    assert len(others) == 1
+
+    assert main([*run, "--no-figures"]) == 0  # the thesis estimator's fit, refitted
+    # Its figure showed the old fit; the other estimator's fit (still stored) keeps its own.
+    assert not (figures / f"fit_{TASK}.png").exists()
+    assert sorted(p.name for p in figures.glob("fit_*.png")) == others
+    assert {p.name for p in out.glob("table_*")} == {"table_zero_delay.csv",
+                                                     "table_zero_delay.md", "table_notes.txt"}
+    assert not list(figures.glob("gains_vs_speed_*")) and not list(figures.glob("vaf_box*"))
+    assert all((out / name).read_text() == text for name, text in own.items())

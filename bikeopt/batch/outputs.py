@@ -1,13 +1,24 @@
-"""What a finished batch writes beside its fits: tables per model and summary figures."""
+"""What a finished batch writes beside its fits: tables per model and summary figures.
+
+The tables and summary figures of a folder are those of its last batch: files of their
+naming patterns (:data:`PATTERNS`) that the batch did not write (an earlier run's estimator
+suffix, a model no longer fitted, figures of a run with figures that this one skips) are
+removed, so no table or figure shows fits that are no longer there.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
 from bikeopt.estimation.tables import write_tables
 from bikeopt.plots import save
 from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
+
+PATTERNS = ("table_*.csv", "table_*.md", "figures/gains_vs_speed_*.png",
+            "figures/vaf_boxplot*.png")
+"""The files :func:`write_outputs` owns in an output folder (glob patterns, relative to it)."""
 
 
 def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Path]:
@@ -30,6 +41,8 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
     Returns
     -------
     list of Path
+        The files written. Files of :data:`PATTERNS` in ``out`` that are not among them
+        (written by an earlier batch) are removed.
     """
     out = Path(out)
     paths = []
@@ -52,7 +65,35 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
                 if model == "cocontraction":
                     paths += _figure(lambda g=group: vaf_boxplot(g),
                                      out / "figures" / f"vaf_boxplot{suffix}.png", log)
+    remove_stale(out, paths)
     return paths
+
+
+def remove_stale(out, written) -> list[Path]:
+    """Remove the files of :data:`PATTERNS` in ``out`` that are not in ``written``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder.
+    written : sequence of Path
+        What this batch wrote there.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    out = Path(out)
+    keep = {Path(p).resolve() for p in written}
+    removed = []
+    for pattern in PATTERNS:
+        for path in sorted(out.glob(pattern)):
+            if path.is_file() and path.resolve() not in keep:
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                    removed.append(path)
+    return removed
 
 
 def _figure(draw, path: Path, log) -> list[Path]:

@@ -261,6 +261,8 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
                     if outcome.status == "done":
                         if outcome.figure is not None:
                             store.save_figure(task.task_id, outcome.figure)
+                        else:  # one of an earlier result would no longer show this fit
+                            store.remove_figure(task.task_id)
                         if outcome.figure_error:
                             print(f"bikeopt: figure of {key}: {outcome.figure_error}",
                                   file=log)

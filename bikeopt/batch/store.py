@@ -6,7 +6,8 @@ Layout of an output folder ``OUT``:
   task (readable by ``FitResult.load``), with the task's provenance and, in
   ``provenance["batch"]["result_sha256"]``, a checksum of its numbers;
 - ``OUT/fits/<task id>.failed.json``: a task that raised (error, traceback, worker);
-- ``OUT/figures/fit_<task id>.png``: its figure.
+- ``OUT/figures/fit_<task id>.png``: its figure (removed when a newer result of the task has
+  none, or the task failed, so no figure outlives the fit it shows).
 
 Every file is written to a temporary name, flushed to disk (``fsync``) and renamed over the
 target, so a run killed at any moment (SIGKILL or power loss included) leaves either the old
@@ -265,7 +266,8 @@ class TaskStore:
         return path
 
     def save_failure(self, task, error: str, trace: str = "", worker: str = "") -> Path:
-        """Record a failed task; the latest attempt wins, so an older result is removed.
+        """Record a failed task; the latest attempt wins, so an older result and its figure are
+        removed.
 
         Parameters
         ----------
@@ -290,6 +292,7 @@ class TaskStore:
                              (json.dumps(record, indent=2) + "\n").encode())
         with contextlib.suppress(FileNotFoundError):
             self.result_path(task.task_id).unlink()
+        self.remove_figure(task.task_id)
         return path
 
     def save_figure(self, task_id: str, png: bytes) -> Path:
@@ -307,6 +310,25 @@ class TaskStore:
         Path
         """
         return durable_write(self.figure_path(task_id), png)
+
+    def remove_figure(self, task_id: str) -> bool:
+        """Remove a task's figure (one of an earlier result, when the new one has none).
+
+        Parameters
+        ----------
+        task_id : str
+            The task's id.
+
+        Returns
+        -------
+        bool
+            Whether there was one.
+        """
+        try:
+            self.figure_path(task_id).unlink()
+        except FileNotFoundError:
+            return False
+        return True
 
     def clean_temporaries(self) -> list[Path]:
         """Remove temporary files left by killed runs (those of live processes are kept)."""
