@@ -266,8 +266,7 @@ class TaskStore:
         return path
 
     def save_failure(self, task, error: str, trace: str = "", worker: str = "") -> Path:
-        """Record a failed task; the latest attempt wins, so an older result and its figure are
-        removed.
+        """Record a failed task; the latest attempt wins (an older result and figure go).
 
         Parameters
         ----------

@@ -196,8 +196,10 @@ class Outcome:
 
 
 def warm_up() -> None:
-    """Nothing: submitted first, it makes a new worker import this module (and bikeopt's fit
-    and plotting stack) before its first task arrives."""
+    """Nothing; submitted first, it makes a new worker import bikeopt's fit and plot stack.
+
+    So the import overlaps the parent's data preparation instead of delaying the first task.
+    """
 
 
 def execute(task: Task) -> Outcome:

@@ -23,8 +23,10 @@ NAN_FIELDS = ("cv_thesis", "cv_asymptotic", "std_asymptotic", "std_thesis", "vaf
 
 
 def versions() -> dict:
-    """Versions of bikeopt (``bikeopt_code``: :func:`bikeopt.runtime.code_identity`) and of the
-    libraries that shape its numbers."""
+    """Versions of bikeopt and the libraries that shape its numbers.
+
+    ``bikeopt_code`` is :func:`bikeopt.runtime.code_identity` (version and source digest).
+    """
     return {"bikeopt": __version__, "bikeopt_code": code_identity(),
             "casadi": casadi.__version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}
