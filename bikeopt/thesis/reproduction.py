@@ -207,7 +207,8 @@ def collect(p: Plan) -> dict:
         for t in tasks:
             if Path(t.source).stem != part.stem:
                 continue
-            check = store.check(t, t.products.dataset if t.products else None)
+            check = store.check(t, *((t.products.dataset, t.products.fir_digest)
+                                     if t.products else (None, None)))
             if check.state == "done":
                 rows.append((t, check.result))
         found[part.stem] = rows
