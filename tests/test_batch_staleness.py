@@ -10,8 +10,8 @@ import json
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
+from dataset_edits import checksum_less, scale_outputs
 
 import bikeopt
 from bikeopt import products
@@ -44,26 +44,6 @@ def dataset(tmp_path):
     settings = synthetic.default_settings("lateral", riders=2, speeds=(3.6,), duration=20.0,
                                           conditions=("haptics-on",))
     return synthetic.synthesize(settings, tmp_path / "data", workers=1)
-
-
-def checksum_less(folder: Path) -> Path:
-    """Strip the manifest's checksums (as real recordings come), so run files can be edited."""
-    manifest = json.loads((folder / "manifest.json").read_text())
-    for run in manifest["runs"]:
-        run.pop("sha256", None)
-    (folder / "manifest.json").write_text(json.dumps(manifest, indent=1))
-    return folder
-
-
-def scale_outputs(folder: Path, run_id: str, factor: float) -> None:
-    """Multiply one run file's measured outputs by ``factor`` in place."""
-    path = folder / "runs" / f"{run_id}.npy"
-    table = np.load(path)
-    for name in ("phidot", "deltadot", "phi", "delta", "psi", "T_delta"):
-        table[name] *= factor
-    buf = io.BytesIO()
-    np.save(buf, table, allow_pickle=False)
-    path.write_bytes(buf.getvalue())
 
 
 def remote_on_local_processes(monkeypatch) -> ExecutorSpec:

@@ -4,12 +4,10 @@ folder name and manifest, a damaged cache entry are never used silently (issue 1
 from __future__ import annotations
 
 import io
-import json
 import shutil
-from pathlib import Path
 
-import numpy as np
 import pytest
+from dataset_edits import checksum_less, scale_outputs
 
 from bikeopt.batch import ExecutorSpec, expand, run_batch
 from bikeopt.cli.main import main
@@ -34,26 +32,6 @@ def problem(speed=3.6):
     return lateral_problem(zero_delay(), "haptics-on", speed,
                            data=NonparametricOutputs(dataset={dataset!r}))
 '''
-
-
-def checksum_less(folder: Path) -> Path:
-    """Strip the manifest's checksums, as real recordings usually come."""
-    manifest = json.loads((folder / "manifest.json").read_text())
-    for run in manifest["runs"]:
-        run.pop("sha256", None)
-    (folder / "manifest.json").write_text(json.dumps(manifest, indent=1))
-    return folder
-
-
-def scale_outputs(folder: Path, run_id: str, factor: float) -> None:
-    """Multiply one run file's measured outputs by ``factor`` in place."""
-    path = folder / "runs" / f"{run_id}.npy"
-    table = np.load(path)
-    for name in ("phidot", "deltadot", "phi", "delta", "psi", "T_delta"):
-        table[name] *= factor
-    buf = io.BytesIO()
-    np.save(buf, table, allow_pickle=False)
-    path.write_bytes(buf.getvalue())
 
 
 @pytest.fixture()
