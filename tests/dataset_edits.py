@@ -1,4 +1,5 @@
-"""Edits of a synthetic dataset's files, as a user might make them (tests of stale products)."""
+"""Shared pieces of the stale-product tests: a problem file, and edits of a dataset's files
+as a user might make them."""
 
 from __future__ import annotations
 
@@ -7,6 +8,21 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+PROBLEM = '''
+from bikeopt.estimation import FitSettings, NonparametricOutputs
+from bikeopt.model.riders import zero_delay
+from bikeopt.thesis.conditions import lateral_problem
+
+GRID = {{"speed": [3.6]}}
+SETTINGS = FitSettings(starts=2)
+
+
+def problem(speed=3.6):
+    return lateral_problem(zero_delay(), "haptics-on", speed,
+                           data=NonparametricOutputs(dataset={dataset!r}))
+'''
+"""A zero-delay problem file on ``{dataset}`` (fill it with ``str.format``), two starts."""
 
 
 def checksum_less(folder: Path) -> Path:

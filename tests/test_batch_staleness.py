@@ -11,7 +11,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from dataset_edits import checksum_less, scale_outputs
+from dataset_edits import PROBLEM, checksum_less, scale_outputs
 
 import bikeopt
 from bikeopt import products
@@ -20,20 +20,6 @@ from bikeopt.cli.main import main
 from bikeopt.data import synthetic
 from bikeopt.estimation.problemfile import load_problem_file
 from bikeopt.runtime import code_identity, source_digest
-
-PROBLEM = '''
-from bikeopt.estimation import FitSettings, NonparametricOutputs
-from bikeopt.model.riders import zero_delay
-from bikeopt.thesis.conditions import lateral_problem
-
-GRID = {{"speed": [3.6]}}
-SETTINGS = FitSettings(starts=2)
-
-
-def problem(speed=3.6):
-    return lateral_problem(zero_delay(), "haptics-on", speed,
-                           data=NonparametricOutputs(dataset={dataset!r}))
-'''
 
 TASK = "zero-delay_haptics-on_3.6"
 

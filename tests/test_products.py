@@ -7,7 +7,7 @@ import io
 import shutil
 
 import pytest
-from dataset_edits import checksum_less, scale_outputs
+from dataset_edits import PROBLEM, checksum_less, scale_outputs
 
 from bikeopt.batch import ExecutorSpec, expand, run_batch
 from bikeopt.cli.main import main
@@ -18,20 +18,6 @@ from bikeopt.estimation import NonparametricOutputs
 from bikeopt.estimation.problemfile import load_problem_file
 from bikeopt.nonparametric import FirResults
 from bikeopt.products import obtain
-
-PROBLEM = '''
-from bikeopt.estimation import FitSettings, NonparametricOutputs
-from bikeopt.model.riders import zero_delay
-from bikeopt.thesis.conditions import lateral_problem
-
-GRID = {{"speed": [3.6]}}
-SETTINGS = FitSettings(starts=2)
-
-
-def problem(speed=3.6):
-    return lateral_problem(zero_delay(), "haptics-on", speed,
-                           data=NonparametricOutputs(dataset={dataset!r}))
-'''
 
 
 @pytest.fixture()
