@@ -170,14 +170,6 @@ def test_removed_pathway_is_a_fixed_gain():
                                   ClosedLoop(ON, 2.8, riders.vdrop()).simulate(w, full)["delta"])
 
 
-def test_delay_must_be_whole_steps():
-    from bikeopt.model.delays import THESIS_DELAYS, DelaySet
-
-    delays = DelaySet.from_dict({**THESIS_DELAYS, "phidot": 0.052})
-    with pytest.raises(BikeoptInputError, match="delay of phidot = 0.052; expected a whole"):
-        ClosedLoop(ON, 3.6, riders.variable_delay(delays))
-
-
 def test_bad_gains_are_named():
     loop = ClosedLoop(ON, 3.6, riders.vdrop())
     with pytest.raises(BikeoptInputError, match="6 values in the order K_phidot"):

@@ -14,6 +14,7 @@ the motor command, so the efference copy that drives the internal model includes
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -21,8 +22,9 @@ import numpy as np
 
 from bikeopt.errors import BikeoptInputError, require_positive
 from bikeopt.loop.derivatives import DerivativeRoutes, pairs, runner
+from bikeopt.loop.interpolation import cubic_weights, delay_coordinates
 from bikeopt.loop.layout import Layout
-from bikeopt.loop.predictor import disturbance_filter, segments
+from bikeopt.loop.predictor import disturbance_filter, interpolated_filter, segments
 from bikeopt.loop.stepmap import step_map
 from bikeopt.model.bicycle import BicycleModel
 from bikeopt.model.delays import CHANNEL_UNITS
@@ -77,10 +79,24 @@ class ClosedLoop(DerivativeRoutes):
         Default :func:`bikeopt.model.neuromuscular.schwab2013`.
     dt : float
         Time step [s], default 0.005.
+    windows : dict of str -> float, optional
+        Channels whose delay may change (fitted delays) -> the longest delay their delay line
+        must hold [s]. A delay that is not a whole number of steps is interpolated between its
+        neighbouring samples (docs/structure.md); such channels get an interpolated delay line
+        (general form) or interpolation corners of the predictor error (delay-free form).
+    state_inputs : bool
+        Add an injection input into every plant state (derivatives with respect to the
+        neuromuscular parameters, :mod:`bikeopt.loop.extended`).
+    delay_groups : sequence of tuple of str, optional
+        Channels whose delays move together, the coordinates of a predictor's interpolated
+        error filter (default: the sensory modalities,
+        :func:`~bikeopt.loop.interpolation.delay_coordinates`).
     """
 
     def __init__(self, bicycle: BicycleModel, speed: float, rider: RiderModel,
-                 neuromuscular: NeuromuscularParameters | None = None, dt: float = 0.005):
+                 neuromuscular: NeuromuscularParameters | None = None, dt: float = 0.005,
+                 windows: dict | None = None, state_inputs: bool = False,
+                 delay_groups=None):
         require_positive("dt", dt)
         self.bicycle, self.speed, self.rider, self.dt = bicycle, float(speed), rider, float(dt)
         self.neuromuscular = neuromuscular or schwab2013()
@@ -90,20 +106,58 @@ class ClosedLoop(DerivativeRoutes):
             raise BikeoptInputError("bicycle", bicycle.name, f"{expected} for the {rider.kind} "
                                     "model")
         self.plant = discrete_plant(bicycle, speed, self.neuromuscular, dt)
-        steps = rider.delays.steps(dt)
+        steps, frac = rider.delays.split(dt)
         perfect = rider.internal_model is None or rider.internal_model == bicycle
         delay_free = rider.kind == "zero-delay" or (rider.predictor is not None and perfect)
         nch = len(rider.channels)
+        self.windows = dict(windows or {})
+        for c, upper in self.windows.items():
+            if c not in rider.channels:
+                raise BikeoptInputError("windows", c, f"channels of {rider.channels}")
+            require_positive(f"longest delay of {c}", upper)
+        self.free_channels = tuple(rider.channels.index(c) for c in self.windows)
+        moving = set(self.free_channels) | {i for i, f in enumerate(frac) if f > 0}
+        if moving and rider.kind != "zero-delay" and not delay_free and rider.predictor:
+            raise BikeoptInputError("delays", rider.delays.as_dict(), "whole steps of "
+                                    f"{dt} s, fixed, for a {rider.kind} model with an imperfect "
+                                    "internal model (fractional and fitted delays need the "
+                                    "delay lines or a perfect internal model)")
+        self.delay_groups = delay_coordinates(rider, self.windows, moving, delay_groups)
+        lengths = ()
+        if moving and not delay_free:
+            span = {i: max(steps[i] + 2, math.ceil(self.windows.get(c, 0.0) / dt - 1e-9) + 2)
+                    for i, c in enumerate(rider.channels)}
+            lengths = tuple(span[i] if i in moving else 0 for i in range(nch))
         self.layout = Layout(
             form="delay-free" if delay_free else "general", n=self.plant.A.shape[0],
             n_channels=nch, steps=tuple(0 for _ in steps) if delay_free else steps,
-            predictor=None if delay_free else rider.predictor, intrinsic=rider.intrinsic)
-        self.steps = steps
+            predictor=None if delay_free else rider.predictor, intrinsic=rider.intrinsic,
+            windows=lengths, state_inputs=bool(state_inputs))
+        self.steps, self.fractions = steps, frac
         p = self.plant
         blocks = {"A": p.A, "B": p.B, "H": p.H}
+        for i, L in enumerate(lengths):
+            if L:
+                W = np.zeros(L + 1)
+                lags, weights, _, _ = cubic_weights(steps[i], frac[i], dt)
+                W[lags] = weights
+                blocks[f"W{i}"] = W
         self.disturbance_taps = None
+        self.tap_derivatives = None
         self._tap_spectra = {}
-        if delay_free and rider.predictor:
+        if delay_free and rider.predictor and moving:
+            # The error never leaves the bicycle's states (the filter is upstream of them and
+            # exactly known), so the filter's block is dropped: the cached corners then serve
+            # every neuromuscular filter.
+            bike = p.A.copy()
+            bike[-2:, :] = 0.0
+            bike[:, -2:] = 0.0
+            groups = [tuple(rider.channels.index(c) for c in g) for g in self.delay_groups]
+            free = [k for k, g in enumerate(self.delay_groups) if g[0] in self.windows]
+            taps, d1, d2 = interpolated_filter(bike, p.H, steps, frac, groups, free,
+                                               smith=rider.predictor == "vdrop", dt=dt)
+            self.disturbance_taps, self.tap_derivatives = taps, (d1, d2, groups)
+        elif delay_free and rider.predictor:
             self.disturbance_taps = disturbance_filter(p.A, p.H, steps,
                                                        smith=rider.predictor == "vdrop")
         if not delay_free and rider.predictor:
@@ -162,16 +216,20 @@ class ClosedLoop(DerivativeRoutes):
         U = np.zeros((w.size, self.layout.n_inputs))
         U[:, 0], U[:, 1] = w, r
         if self.disturbance_taps is not None:
-            U[:, self.layout.e_offset:] = self._disturbance_error(w).T
+            U[:, self.layout.e_offset: self.layout.v_offset] = self._disturbance_error(w).T
         return U
 
-    def _disturbance_error(self, w: np.ndarray) -> np.ndarray:
+    def _disturbance_error(self, w: np.ndarray, taps=None) -> np.ndarray:
         """``E[i, k] = sum_l taps[i, l] w[k - l]`` by FFT, tap spectra cached per length."""
         from scipy.fft import irfft, next_fast_len, rfft
 
-        n = next_fast_len(w.size + self.disturbance_taps.shape[1], real=True)
+        own = taps is None
+        taps = self.disturbance_taps if own else taps
+        n = next_fast_len(w.size + taps.shape[1], real=True)
+        if not own:
+            return irfft(rfft(taps, n, axis=1) * rfft(w, n), n, axis=1)[:, : w.size]
         if n not in self._tap_spectra:
-            self._tap_spectra[n] = rfft(self.disturbance_taps, n, axis=1)
+            self._tap_spectra[n] = rfft(taps, n, axis=1)
         return irfft(self._tap_spectra[n] * rfft(w, n), n, axis=1)[:, : w.size]
 
     def simulate(self, w, gains, remnant=None) -> Simulation:

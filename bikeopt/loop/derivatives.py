@@ -36,9 +36,9 @@ def layout_key(layout: Layout) -> str:
     Returns
     -------
     str
-        The first 10 hexadecimal digits of the SHA-1 of ``repr(layout)``.
+        The first 10 hexadecimal digits of the SHA-1 of :attr:`Layout.key`.
     """
-    return hashlib.sha1(repr(layout).encode()).hexdigest()[:10]
+    return hashlib.sha1(layout.key.encode()).hexdigest()[:10]
 
 
 def pairs(n: int) -> list[tuple[int, int]]:
@@ -146,18 +146,20 @@ def adjoint_runner(layout: Layout) -> LoopRunner:
     Returns
     -------
     LoopRunner
-        ``(lambda, g, K, P) -> (lambda_prev, dJ/d[r(, q)])`` per (reversed) step.
+        ``(lambda, g, K, P) -> (lambda_prev, dJ/d u_c)`` per (reversed) step, for the input
+        columns ``c`` of :attr:`Layout.injection_columns` (``r``, ``q``, the state inputs).
     """
     f = step_map(layout)
     nz, nu, no = layout.n_state, layout.n_inputs, layout.n_outputs
-    n_inj = 2 if layout.intrinsic else 1
+    cols = layout.injection_columns
     z, u = ca.SX.sym("z", nz), ca.SX.sym("u", nu)
     K, P = ca.SX.sym("K", layout.n_gains), ca.SX.sym("P", layout.n_params)
     lam, g = ca.SX.sym("lam", nz), ca.SX.sym("g", no)
     zn, out = f(z, u, K, P)
     scalar = ca.dot(lam, zn) + ca.dot(g, out)
     d_z = ca.gradient(scalar, z)
-    d_v = ca.gradient(scalar, u)[1: 1 + n_inj]
+    d_u = ca.gradient(scalar, u)
+    d_v = ca.vertcat(*[d_u[c] for c in cols])
     # Linear loop: the derivatives hold no z or u; substituting zeros makes that explicit.
     d_z, d_v = ca.substitute([d_z, d_v], [z, u], [ca.SX.zeros(nz), ca.SX.zeros(nu)])
     fn = ca.Function(f"adj_{layout_key(layout)}", [lam, g, K, P], [d_z, d_v],

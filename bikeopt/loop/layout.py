@@ -17,7 +17,7 @@ Two forms:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -46,6 +46,14 @@ class Layout:
     intrinsic : bool
         Cocontraction: two undelayed intrinsic gains act on ``delta'`` and ``delta`` and add a
         steer torque through the plant's second input column.
+    windows : tuple of int
+        Per channel, 0 for a delay of whole steps (``steps``), or the length ``L`` of an
+        interpolated delay line: the fed-back measurement is ``sum_j W_j y_{k-j}``,
+        ``j = 0..L``, with the weights ``W<i>`` in ``P`` (fractional and fitted delays,
+        docs/structure.md). Empty: no interpolated channel. General form without predictor only.
+    state_inputs : bool
+        Whether ``u`` ends with an injection into every plant state (``n`` inputs): the site
+        where a change of the neuromuscular parameters enters (:mod:`bikeopt.loop.extended`).
     """
 
     form: str
@@ -54,6 +62,9 @@ class Layout:
     steps: tuple
     predictor: str | None
     intrinsic: bool
+    # Not in repr: the key of a layout without them, and so its compiled map, stays the same.
+    windows: tuple = field(default=(), repr=False)
+    state_inputs: bool = field(default=False, repr=False)
 
     def __post_init__(self):
         if self.form not in FORMS:
@@ -61,6 +72,32 @@ class Layout:
         if len(self.steps) != self.n_channels:
             raise BikeoptInputError("steps", self.steps, f"{self.n_channels} delays",
                                     "loop layout")
+        if self.windows and (len(self.windows) != self.n_channels or self.form != "general"
+                             or self.predictor):
+            raise BikeoptInputError("windows", self.windows, f"{self.n_channels} window "
+                                    "lengths, in the general form without predictor",
+                                    "loop layout")
+
+    @property
+    def key(self) -> str:
+        """Everything that shapes the step map, as text (``repr`` plus the optional fields)."""
+        extra = (f", windows={self.windows}" if any(self.windows) else "") + (
+            ", state_inputs=True" if self.state_inputs else "")
+        return repr(self) + extra
+
+    def window(self, i: int) -> int:
+        """Length of a channel's interpolated delay line (0: whole steps).
+
+        Parameters
+        ----------
+        i : int
+            Channel index.
+
+        Returns
+        -------
+        int
+        """
+        return self.windows[i] if self.windows else 0
 
     @property
     def D(self) -> int:
@@ -79,7 +116,19 @@ class Layout:
         ``[w, remnant]``, an intrinsic-torque injection ``q`` (cocontraction), then ``E`` (one
         per channel) in the delay-free form.
         """
+        return self.v_offset + (self.n if self.state_inputs else 0)
+
+    @property
+    def v_offset(self) -> int:
+        """Index of the first plant-state injection input (:attr:`state_inputs`)."""
         return self.e_offset + (self.n_channels if self.form == "delay-free" else 0)
+
+    @property
+    def injection_columns(self) -> list[int]:
+        """Input columns where derivative runs inject: ``r`` (``q``), then the state inputs."""
+        cols = [1, 2] if self.intrinsic else [1]
+        return cols + (list(range(self.v_offset, self.v_offset + self.n))
+                       if self.state_inputs else [])
 
     @property
     def e_offset(self) -> int:
@@ -100,7 +149,8 @@ class Layout:
         """Length of each channel's measurement delay line."""
         if self.form == "delay-free":
             return tuple(0 for _ in self.steps)
-        return tuple(self.D if self.predictor else d for d in self.steps)
+        return tuple(self.D if self.predictor else (self.window(i) or d)
+                     for i, d in enumerate(self.steps))
 
     @property
     def segment_bounds(self) -> list[tuple[int, int]]:
@@ -143,6 +193,7 @@ class Layout:
             for k, (start, stop) in enumerate(self.segment_bounds):
                 blocks += [(f"Phi{k}", (n, n)), (f"G{k}", (n, start - stop))]
             blocks += [("A_nm", (2, 2)), ("B_nm", (2, 1))]
+        blocks += [(f"W{i}", (L + 1, 1)) for i, L in enumerate(self.windows) if L]
         return blocks
 
     @property

@@ -23,6 +23,7 @@ algorithm (:func:`predict_literal`).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,6 +134,108 @@ def disturbance_filter(A: np.ndarray, H: np.ndarray, steps, smith: bool) -> np.n
     for i, d in enumerate(steps):
         taps[i, d : d + D + 1] -= pred[i]
     return taps
+
+
+def _corner_filter(A: np.ndarray, H: np.ndarray, steps, smith: bool, length: int) -> np.ndarray:
+    """:func:`disturbance_filter` for all lags at once, padded to ``length`` taps."""
+    steps = list(steps)
+    nch, D = len(steps), max(steps)
+    pred = np.zeros((nch, D + 1))
+    if D:
+        E = np.zeros((A.shape[0], D + 1))  # column l: the error driven by w_{k-l}
+        for j in range(D, 0, -1):
+            E = A @ E
+            E[:, j] += H
+            for i, d in enumerate(steps):
+                if d == j - 1:
+                    E[i] = 0.0
+        pred = E[:nch].copy()
+        pred[:, 0] = 0.0
+    taps = np.zeros((nch, length))
+    taps[:, : D + 1] += pred
+    if smith:
+        for i, d in enumerate(steps):
+            taps[i, d: d + D + 1] -= pred[i]
+    return taps
+
+
+@functools.lru_cache(maxsize=512)
+def _cached_corner(A_bytes: bytes, H_bytes: bytes, n: int, steps: tuple, smith: bool,
+                   length: int) -> np.ndarray:
+    A = np.frombuffer(A_bytes).reshape(n, n)
+    return _corner_filter(A, np.frombuffer(H_bytes), steps, smith, length)
+
+
+def interpolated_filter(A: np.ndarray, H: np.ndarray, whole, frac, groups, free, smith: bool,
+                        dt: float):
+    """The disturbance filter at fractional delays, and its exact delay derivatives.
+
+    Tensor-product cubic interpolation (:func:`bikeopt.loop.interpolation.cubic_weights`)
+    between the whole-step filters, one coordinate per delay group (channels that share a
+    delay move together): exact at whole steps, continuously differentiable in the delays,
+    twice differentiable between grid points (docs/structure.md). The whole-step filters are
+    cached: they depend on the whole steps, not on the fractions.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    H : ndarray, shape (n,)
+    whole : sequence of int
+        Whole steps per channel.
+    frac : sequence of float
+        Fraction of a step per channel, in [0, 1) (equal within a group).
+    groups : sequence of tuple of int
+        The interpolation coordinates: channels sharing one delay.
+    free : sequence of int
+        Indices into ``groups`` whose derivatives are wanted.
+    smith : bool
+        True for VDROP, False for the DOP.
+    dt : float
+        Step [s].
+
+    Returns
+    -------
+    taps : ndarray, shape (n_channels, L)
+        As :func:`disturbance_filter`.
+    d1 : dict of int -> ndarray, shape (n_channels, L)
+        ``d taps / d delay_g`` [1/s] for ``g`` in ``free``.
+    d2 : dict of (int, int) -> ndarray, shape (n_channels, L)
+        ``d2 taps / d delay_g d delay_h`` [1/s^2], ``g <= h`` in ``free``.
+    """
+    from bikeopt.loop.interpolation import cubic_weights
+
+    free = sorted(set(free))
+    cw = [cubic_weights(whole[g[0]], frac[g[0]], dt) for g in groups]
+    top = max(max(whole[i] for i in range(len(whole))),
+              *(int(c[0][-1]) for c in cw)) if cw else max(whole)
+    length = 2 * top + 1
+    A = np.ascontiguousarray(A, dtype=float)
+    H = np.ascontiguousarray(H, dtype=float)
+    key = (A.tobytes(), H.tobytes(), A.shape[0])
+    shape = [len(c[0]) for c in cw]
+    corners = np.array(np.unravel_index(np.arange(int(np.prod(shape))), shape)).T
+    steps = list(whole)
+    stack = []
+    for corner in corners:
+        for g, j in zip(groups, corner, strict=True):
+            for i in g:
+                steps[i] = int(cw[groups.index(g)][0][j])
+        stack.append(_cached_corner(*key, tuple(steps), smith, length))
+    stack = np.stack(stack)
+
+    def weights(*ders):
+        # ders: group index -> derivative order (0 when absent)
+        out = np.ones(len(corners))
+        for g, c in enumerate(cw):
+            order = ders.count(g)
+            out *= c[1 + order][corners[:, g]]
+        return out
+
+    taps = np.einsum("s,sil->il", weights(), stack)
+    d1 = {g: np.einsum("s,sil->il", weights(g), stack) for g in free}
+    d2 = {(g, h): np.einsum("s,sil->il", weights(g, h), stack)
+          for g in free for h in free if g <= h}
+    return taps, d1, d2
 
 
 def predict_literal(A_m, B_m, steps, y_hist, a_hist, tdot_est):

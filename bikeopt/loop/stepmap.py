@@ -50,6 +50,8 @@ def _close(s: Layout, blocks, x, u, K, y, T_int, sensed):
     nch = s.n_channels
     a = -ca.dot(K[:nch], ca.vertcat(*sensed)) + u[1]
     xn = ca.mtimes(blocks["A"], x) + blocks["B"][:, 0] * a + blocks["H"] * u[0]
+    if s.state_inputs:
+        xn = xn + u[s.v_offset: s.v_offset + s.n]
     if s.intrinsic:
         xn = xn + blocks["B"][:, 1] * T_int
     outs = y + [a] + ([x[nch - 1], T_int] if s.intrinsic else []) + sensed
@@ -117,7 +119,14 @@ def general_step(s: Layout) -> ca.Function:
     def y_at(i, lag):
         return y[i] if lag == 0 else ybuf[i][lag - 1]
 
-    meas = [y_at(i, d) for i, d in enumerate(s.steps)]
+    def measured(i, d):
+        L = s.window(i)
+        if not L:
+            return y_at(i, d)
+        W = blocks[f"W{i}"]
+        return sum(W[j] * y_at(i, j) for j in range(L + 1))
+
+    meas = [measured(i, d) for i, d in enumerate(s.steps)]
     if s.predictor:
         pred = _predict(s, blocks, state, y_at, y)
         if s.predictor == "vdrop":

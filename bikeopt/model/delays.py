@@ -137,3 +137,33 @@ class DelaySet:
                                         f"a whole number of time steps of {dt} s")
             out.append(int(n))
         return tuple(out)
+
+    def split(self, dt: float) -> tuple[tuple[int, ...], tuple[float, ...]]:
+        """Delays as whole steps plus a fraction of a step: ``d = (m + f) dt``, ``0 <= f < 1``.
+
+        A delay within 1e-9 relative of a whole number of steps has ``f = 0`` exactly, so
+        whole-step delays keep the exact delay lines of :meth:`steps`.
+
+        Parameters
+        ----------
+        dt : float
+            Sample interval [s].
+
+        Returns
+        -------
+        m : tuple of int
+            Whole steps per channel.
+        f : tuple of float
+            Fraction of a step per channel [-].
+        """
+        whole, frac = [], []
+        for d in self.seconds:
+            n = round(d / dt)
+            if abs(n * dt - d) <= 1e-9 * max(1.0, d):
+                whole.append(int(n))
+                frac.append(0.0)
+            else:
+                m = int(d // dt)
+                whole.append(m)
+                frac.append(float(d / dt - m))
+        return tuple(whole), tuple(frac)

@@ -15,6 +15,12 @@ import numpy as np
 from bikeopt.errors import BikeoptInputError, require_finite
 from bikeopt.model.bicycle import BicycleModel
 from bikeopt.model.delays import DelaySet
+from bikeopt.model.structure import (
+    FreeParameter,
+    check_structure,
+    free_delays,
+    free_neuromuscular,
+)
 
 KINDS = ("zero-delay", "variable-delay", "vdrop", "dop", "cocontraction")
 
@@ -47,6 +53,9 @@ class RiderModel:
     internal_model : BicycleModel or None
         Bicycle of the rider's internal model for the predictor; None means a perfect internal
         model (the plant itself). Ignored by models without a predictor.
+    structure : tuple of FreeParameter
+        Delays and neuromuscular parameters estimated with the gains
+        (:mod:`bikeopt.model.structure`); empty: the thesis's fixed structure.
     """
 
     kind: str
@@ -57,10 +66,60 @@ class RiderModel:
     bounds: tuple = ()
     start_box: tuple = ()
     internal_model: BicycleModel | None = field(default=None, compare=False)
+    structure: tuple = ()
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise BikeoptInputError("model", self.kind, f"one of {KINDS}")
+        check_structure(self.structure, self.kind, self.delays.as_dict())
+
+    @property
+    def parameter_names(self) -> tuple:
+        """Names of everything a fit estimates: the free gains, then :attr:`structure`."""
+        return self.free_gains + tuple(p.name for p in self.structure)
+
+    def with_free_delays(self, grouping: str = "modality", bounds=None, start_box=None,
+                         only=None) -> RiderModel:
+        """This model with its sensory delays estimated (docs/structure.md).
+
+        Parameters
+        ----------
+        grouping : {"modality", "channel"}
+            One delay per sensory modality (:data:`bikeopt.model.structure.MODALITIES`) or
+            per channel. The channels of a group must have equal delays now.
+        bounds : tuple or dict, optional
+            ``(lower, upper)`` [s] for all groups or per group (default 0-0.3 s).
+        start_box : dict, optional
+            Per group ``(low, high)`` [s].
+        only : sequence of str, optional
+            Free only these groups (e.g. ``["visual"]``).
+
+        Returns
+        -------
+        RiderModel
+        """
+        if self.kind == "zero-delay":
+            raise BikeoptInputError("model", self.kind, "a model with delays")
+        new = free_delays(self.channels, grouping, bounds, start_box, only)
+        kept = tuple(p for p in self.structure if p.kind != "delay")
+        return replace(self, structure=tuple(new) + kept)
+
+    def with_free_neuromuscular(self, names=("omega_c", "zeta"), bounds=None, start_box=None
+                                ) -> RiderModel:
+        """This model with neuromuscular parameters estimated.
+
+        Parameters
+        ----------
+        names : sequence of {"omega_c", "zeta"}
+        bounds, start_box : dict of str -> (float, float), optional
+            Per name, [rad/s] for ``omega_c`` and [-] for ``zeta``.
+
+        Returns
+        -------
+        RiderModel
+        """
+        kept = tuple(p for p in self.structure if p.kind != "neuromuscular")
+        return replace(self, structure=kept + free_neuromuscular(names, bounds, start_box))
 
     @property
     def predictor(self) -> str | None:
@@ -114,8 +173,9 @@ class RiderModel:
         return next((lo, hi) for n, lo, hi in self.start_box if n == name)
 
     def units(self) -> dict:
-        """Unit of every gain."""
-        return {g: GAIN_UNITS[g] for g in self.gain_names}
+        """Unit of every gain and of every parameter of :attr:`structure`."""
+        return {**{g: GAIN_UNITS[g] for g in self.gain_names},
+                **{p.name: p.unit for p in self.structure}}
 
     def without(self, *names: str) -> RiderModel:
         """This model with the pathways of ``names`` removed (gains fixed at 0).
@@ -256,7 +316,9 @@ class RiderModel:
                 "bounds": {n: [bound(lo), bound(hi)] for n, lo, hi in self.bounds},
                 "start_box": {n: [lo, hi] for n, lo, hi in self.start_box},
                 "internal_model": (None if self.internal_model is None
-                                   else self.internal_model.to_dict())}
+                                   else self.internal_model.to_dict()),
+                **({"structure": [p.to_dict() for p in self.structure]} if self.structure
+                   else {})}
 
     @classmethod
     def from_dict(cls, data: dict) -> RiderModel:
@@ -279,7 +341,9 @@ class RiderModel:
                                  math.inf if hi is None else hi)
                                 for n, (lo, hi) in data["bounds"].items()),
                    start_box=tuple((n, lo, hi) for n, (lo, hi) in data["start_box"].items()),
-                   internal_model=None if internal is None else BicycleModel.from_dict(internal))
+                   internal_model=None if internal is None else BicycleModel.from_dict(internal),
+                   structure=tuple(FreeParameter.from_dict(p)
+                                   for p in data.get("structure", ())))
 
     def _check_name(self, name: str) -> None:
         if name not in self.gain_names:
