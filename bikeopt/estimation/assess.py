@@ -86,6 +86,7 @@ def assess(cost: GrayBoxCost, theta, noise: str = "white", sigma=None, realizati
                 "n_effective": hac.n_effective,
                 "realization": "given" if realization is not None else "residuals at the point"}
     desc["channels"] = list(sens.channels)
+    options.setdefault("scale", cost.scales(theta))
     return analyze(cost.free, theta, info, noise=desc, fisher=fisher, **options)
 
 
@@ -139,24 +140,30 @@ def _as_vector(names, theta) -> np.ndarray:
 
 
 def problem_point(problem, at: dict | None = None) -> dict:
-    """The gains to analyse: ``at`` over the problem's published values.
+    """The point to analyse: ``at`` over the published gains and the problem's structure.
 
     Parameters
     ----------
     problem : IdentificationProblem
     at : dict of str -> float, optional
-        Values of some or all free gains.
+        Values of some or all free parameters.
 
     Returns
     -------
     dict of str -> float
-        Every free gain.
+        Every free gain, then every delay and neuromuscular parameter the rider model frees
+        (at the problem's values unless given).
     """
-    free = problem.rider.free_gains
+    free = problem.rider.parameter_names
     point = {g: v for g, v in problem.published if g in free}
+    delays = problem.rider.delays.as_dict()
+    for p in problem.rider.structure:  # delays and filter at the problem's values
+        point[p.name] = (delays[p.channels[0]] if p.kind == "delay"
+                         else getattr(problem.neuromuscular, p.name))
     for g, v in (at or {}).items():
         if g not in free:
-            raise BikeoptInputError("--at", g, f"a free gain of {problem.name}: {list(free)}")
+            raise BikeoptInputError("--at", g, f"a free parameter of {problem.name}: "
+                                    f"{list(free)}")
         point[g] = float(v)
     missing = [g for g in free if g not in point]
     if missing:
@@ -280,7 +287,7 @@ def profile_curves(cost, theta, result: Identifiability, gains=None, lower=None,
     gains : sequence of str, optional
         Default all with a finite standard deviation.
     lower, upper : array_like, shape (p,), optional
-        Bounds of the profile (default the rider model's bounds).
+        Bounds of the profile (default the bounds of every parameter, ``cost.bounds_of``).
     step : float
         Bracketing step [standard deviations].
     max_steps : int
@@ -297,7 +304,7 @@ def profile_curves(cost, theta, result: Identifiability, gains=None, lower=None,
     if bad:
         raise BikeoptInputError("profile gains", bad[0], f"one of {list(names)}")
     if lower is None or upper is None:
-        pairs = [cost.loop.rider.bounds_of(g) for g in names]
+        pairs = [cost.bounds_of(g) for g in names]
         lower = np.array([b[0] for b in pairs]) if lower is None else lower
         upper = np.array([b[1] for b in pairs]) if upper is None else upper
     lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)

@@ -20,105 +20,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.terms import CostTerm, effort_term, fit_term, without_effort
 from bikeopt.loop.closedloop import ClosedLoop
+
+__all__ = ["DIVERGED", "CostTerm", "FitRun", "GrayBoxCost", "effort_term", "fit_term",
+           "without_effort"]
 
 DIVERGED = 1e6
 """Outputs larger than this (rad, N m) mean the trial gains destabilised the loop."""
-
-
-@dataclass(frozen=True)
-class CostTerm:
-    """One term of the cost.
-
-    Attributes
-    ----------
-    channel : str
-        Output name (``delta``, ``psi``, ``phi``, ``T_delta``).
-    weight : float
-        Weight [-].
-    scale : float
-        Largest allowable value ``ybar`` [rad or N m].
-    kind : {"fit", "effort"}
-        ``fit``: ``(yhat - y)^2``; ``effort``: ``yhat^2`` (the simulated signal itself).
-    equation : str
-        Where the term comes from (e.g. ``"3.12"``), for tables and reports.
-    """
-
-    channel: str
-    weight: float
-    scale: float
-    kind: str = "fit"
-    equation: str = ""
-
-    def __post_init__(self):
-        if self.kind not in ("fit", "effort"):
-            raise BikeoptInputError("cost term kind", self.kind, "'fit' or 'effort'")
-        if not self.scale > 0:
-            raise BikeoptInputError(f"scale of {self.channel}", self.scale, "a scale > 0")
-        if not self.weight >= 0:
-            raise BikeoptInputError(f"weight of {self.channel}", self.weight, "a weight >= 0")
-
-    def describe(self) -> str:
-        """The term as a formula, e.g. ``0.8 (delta_hat - delta)^2 / 0.4^2 (eq. 3.12)``."""
-        body = (f"({self.channel}_hat - {self.channel})^2" if self.kind == "fit"
-                else f"{self.channel}_hat^2")
-        where = f" (eq. {self.equation})" if self.equation else ""
-        return f"{self.weight:g} {body} / {self.scale:g}^2{where}"
-
-
-def fit_term(channel: str, weight: float, scale: float, equation: str = "") -> CostTerm:
-    """A fit term ``weight (yhat - y)^2 / scale^2`` on ``channel``.
-
-    Parameters
-    ----------
-    channel : str
-        Output name.
-    weight : float
-        [-].
-    scale : float
-        [rad or N m].
-    equation : str
-        Source label, e.g. ``"3.12"``.
-
-    Returns
-    -------
-    CostTerm
-    """
-    return CostTerm(channel, weight, scale, "fit", equation)
-
-
-def effort_term(channel: str, weight: float, scale: float, equation: str = "") -> CostTerm:
-    """An effort term ``weight yhat^2 / scale^2``: the simulated signal itself penalised.
-
-    It regularises the estimate toward small outputs (thesis eq. 3.12's torque term), so an
-    estimator with it is not a measurement of the rider's gains (docs/estimators.md).
-
-    Parameters
-    ----------
-    channel : str
-    weight : float
-    scale : float
-    equation : str
-
-    Returns
-    -------
-    CostTerm
-    """
-    return CostTerm(channel, weight, scale, "effort", equation)
-
-
-def without_effort(terms) -> tuple:
-    """The cost terms with every effort term removed (output error only).
-
-    Parameters
-    ----------
-    terms : sequence of CostTerm
-
-    Returns
-    -------
-    tuple of CostTerm
-    """
-    return tuple(t for t in terms if t.kind != "effort")
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,6 +104,65 @@ class GrayBoxCost:
         K = self.loop.rider.gain_vector({g: 0.0 for g in self.loop.rider.free_gains})
         K[self._idx] = theta
         return K
+
+    def bounds_of(self, name: str) -> tuple[float, float]:
+        """Bounds of a free parameter (here a gain), in its unit.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`free`.
+
+        Returns
+        -------
+        tuple of (float, float)
+        """
+        return self.loop.rider.bounds_of(name)
+
+    def start_box_of(self, name: str) -> tuple[float, float]:
+        """The box multistart points of a free parameter are drawn from.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`free`.
+
+        Returns
+        -------
+        tuple of (float, float)
+        """
+        return self.loop.rider.start_box_of(name)
+
+    def is_stable(self, theta) -> bool:
+        """Whether the closed loop at the free parameters ``theta`` is stable.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        bool
+        """
+        return self.loop.is_stable(self.full_gains(theta))
+
+    def units(self) -> dict:
+        """Unit of every gain of the rider model."""
+        return self.loop.rider.units()
+
+    def scales(self, theta) -> np.ndarray:
+        """Scales of the identifiability analysis: ``|theta|``, 1 where zero (relative units).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        ndarray, shape (p,)
+        """
+        s = np.abs(np.asarray(theta, dtype=float))
+        return np.where(s > 0, s, 1.0)
 
     def _residuals(self, run_index, out):
         """Per term: the scaled residual ``(yhat - y) / scale`` (effort: ``yhat / scale``)."""

@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
+from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation import intervals
+from bikeopt.estimation.assess import assess
 from bikeopt.estimation.correction import correct
 from bikeopt.estimation.cost import FitRun, GrayBoxCost
 from bikeopt.estimation.experiment import Experiment, MeasuredSignals, NonparametricOutputs
-from bikeopt.estimation.multistart import bounds, multistart
+from bikeopt.estimation.multistart import bounds, multistart, solve_starts
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.replay import Replay
 from bikeopt.estimation.result import FitResult, versions
 from bikeopt.estimation.settings import FitSettings
+from bikeopt.estimation.structural import StructuralCost, structure_starts
 from bikeopt.estimation.uncertainty import covariances
 
 COST_ATOL = 1e-14
@@ -88,7 +91,7 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     ok = [r for r in records if r.status == "converged"]
     nan = {g: float("nan") for g in cost.free}
     base = dict(problem=problem, settings=settings, fixed=rider.fixed_gains,
-                units=rider.units(), starts=tuple(asdict(r) for r in records),
+                units=cost.units(), starts=tuple(asdict(r) for r in records),
                 n_converged=len(ok), rejected_starts=rejected,
                 provenance={**(provenance or {}), "seed": settings.seed, "versions": versions()})
     diagnostics = {"wall_seconds": seconds, "evaluations": dict(cost.evaluations),
@@ -112,16 +115,22 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     bound = np.array([g in unc.at_bound for g in cost.free])
     use_meat = meat is not None and settings.scores != "fit"
     measured = meat if use_meat else None
+    structural = isinstance(cost, StructuralCost)
+    # The noise-model covariance is written for gains; with a structure the sandwich serves.
+    wanted = "sandwich" if structural and settings.interval == "parametric" else settings.interval
+    if wanted != settings.interval:
+        diagnostics["interval_note"] = ("parametric intervals cover gains only; a fit with "
+                                        "delays or neuromuscular parameters uses the sandwich")
     # Profiles (a few IPOPT solves per gain at a bound) only for the method of interval_95.
-    methods = {"parametric": intervals.model_based(
+    methods = {} if structural else {"parametric": intervals.model_based(
                    cost, theta, H, lower, upper, bound, meat=measured,
-                   profile=settings.profile and settings.interval == "parametric"),
-               "sandwich": intervals.sandwich(
+                   profile=settings.profile and settings.interval == "parametric")}
+    methods.update({"sandwich": intervals.sandwich(
                    cost, theta, H, lower, upper, bound, m, meat=measured,
-                   profile=settings.profile and settings.interval == "sandwich"),
+                   profile=settings.profile and wanted == "sandwich"),
                "white": intervals.classical(unc, theta, "white"),
-               "thesis": intervals.classical(unc, theta, "thesis")}
-    chosen = methods[settings.interval]
+               "thesis": intervals.classical(unc, theta, "thesis")})
+    chosen = methods[wanted]
     fix = None
     if replay is not None:
         fix = correct(replay, theta, lower, upper, bound, hessian=H,
@@ -135,6 +144,11 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
             # reproduce its own estimate (a misspecified structure, or noise the replays lack).
             # The uncorrected intervals stand; the record says so ("applied": false).
             fix = None
+    record, undetermined = identifiability_record(cost, theta, measured)
+    diagnostics["identifiability"] = record
+    if structural and undetermined:
+        chosen = undetermined_intervals(chosen, undetermined, lower, upper, cost.free)
+        methods[f"{chosen.method}-bounded"] = chosen
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
     vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}
@@ -151,6 +165,60 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
         estimate_corrected=(None if fix is None else
                             dict(zip(cost.free, map(float, fix.estimate), strict=True))),
         **base)
+
+
+def identifiability_record(cost, theta, meat=None):
+    """What the data determine at the estimate (``bikeopt identifiability`` on the fit).
+
+    The HAC effective information of the residuals at the estimate (those of the measured
+    signals for a non-parametric fit), analysed with delays on a 25 ms scale
+    (:func:`bikeopt.estimation.assess.assess`). Unlike the inverse of a sandwich covariance,
+    it vanishes along a direction the outputs do not depend on.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+    theta : ndarray, shape (p,)
+    meat : GrayBoxCost, optional
+        The same runs' measured signals.
+
+    Returns
+    -------
+    record : dict
+        :meth:`Identifiability.to_dict`, or ``{"error": ...}``.
+    undetermined : tuple of str
+    """
+    try:
+        result = assess(meat or cost, theta, noise="hac")
+    except BikeoptInputError as exc:
+        return {"error": str(exc)}, ()
+    return result.to_dict(), tuple(result.undetermined)
+
+
+def undetermined_intervals(chosen, undetermined, lower, upper, names):
+    """``chosen`` with every undetermined parameter's interval set to its bounds.
+
+    Along a direction the outputs do not depend on, a sandwich covariance is 0/0 and its
+    interval means nothing; the data leave such a parameter anywhere within its bounds.
+
+    Parameters
+    ----------
+    chosen : Intervals
+    undetermined : sequence of str
+    lower, upper : ndarray, shape (p,)
+    names : sequence of str
+
+    Returns
+    -------
+    Intervals
+    """
+    lo, hi = dict(chosen.lower), dict(chosen.upper)
+    for name in undetermined:
+        i = list(names).index(name)
+        lo[name], hi[name] = float(lower[i]), float(upper[i])
+    details = {**chosen.details, "undetermined": list(undetermined),
+               "undetermined interval": "the parameter's bounds"}
+    return replace(chosen, lower=lo, upper=hi, details=details)
 
 
 def measured_meat(problem: IdentificationProblem, cost: GrayBoxCost, products):
@@ -212,16 +280,65 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
         cost, info = problem.build(products)
     else:
         info = {"source": "given"}
-    records, rejected = multistart(cost, settings.starts, settings.seed,
-                                   ipopt_options=dict(settings.ipopt) or None,
-                                   progress=progress, max_rounds=settings.max_rounds)
+    stage = None
+    if isinstance(cost, StructuralCost):
+        records, rejected, stage = structural_multistart(problem, cost, settings, progress)
+    else:
+        records, rejected = multistart(cost, settings.starts, settings.seed,
+                                       ipopt_options=dict(settings.ipopt) or None,
+                                       progress=progress, max_rounds=settings.max_rounds)
     meat = measured_meat(problem, cost, products) if settings.scores != "fit" else None
     replay = None
-    if isinstance(problem.data, Experiment) and (
+    if isinstance(problem.data, Experiment) and not problem.rider.structure and (
             settings.correct == "on" or (settings.correct == "auto"
                                          and isinstance(problem.data, NonparametricOutputs))):
         replay = Replay.of(problem, cost, products)
     result = summarize(problem, settings, cost, records, rejected, info,
                        time.perf_counter() - t0, provenance, meat, replay)
     result.diagnostics["wall_seconds"] = time.perf_counter() - t0
+    if stage is not None:
+        result.diagnostics["gains_stage"] = stage
     return result
+
+
+def structural_multistart(problem: IdentificationProblem, cost: StructuralCost,
+                          settings: FitSettings, progress=None):
+    """Gains first at the nominal structure, then gains and structure together.
+
+    The gains-only multistart (``settings.starts``, the ordinary fit) finds the gains'
+    optimum at the thesis's structure; ``settings.structure_starts`` IPOPT solves of the whole
+    vector start from it, the first at the nominal structure, the others space-filling in the
+    structure's start box (docs/structure.md).
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+    cost : StructuralCost
+    settings : FitSettings
+    progress : callable, optional
+
+    Returns
+    -------
+    records : list of StartRecord
+        The structural starts.
+    rejected : int
+    stage : dict
+        The gains stage: best cost, converged starts, seconds.
+    """
+    t0 = time.perf_counter()
+    options = dict(settings.ipopt) or None
+    gains_cost = GrayBoxCost(problem.loop(), cost.runs, cost.terms, problem.rider.free_gains)
+    first, rejected = multistart(gains_cost, settings.starts, settings.seed,
+                                 ipopt_options=options, max_rounds=settings.max_rounds)
+    ok = [r for r in first if r.status == "converged"]
+    stage = {"starts": len(first), "converged": len(ok), "rejected_starts": rejected,
+             "seconds": time.perf_counter() - t0,
+             "best_cost": min((r.cost for r in ok), default=float("nan"))}
+    if not ok:
+        records, more = multistart(cost, settings.structure_starts, settings.seed,
+                                   ipopt_options=options, progress=progress,
+                                   max_rounds=settings.max_rounds)
+        return records, rejected + more, stage
+    best = min(ok, key=lambda r: r.cost)
+    starts, more = structure_starts(cost, best.x, settings.structure_starts, settings.seed)
+    return solve_starts(cost, starts, options, progress), rejected + more, stage

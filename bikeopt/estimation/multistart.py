@@ -64,11 +64,10 @@ def start_box(cost: GrayBoxCost) -> tuple[np.ndarray, np.ndarray]:
     lower, upper : ndarray, shape (p,)
         Finite; per free gain, in its unit (:data:`bikeopt.model.ridermodel.GAIN_UNITS`).
     """
-    rider = cost.loop.rider
     lo, hi = [], []
     for g in cost.free:
-        blo, bhi = rider.bounds_of(g)
-        slo, shi = rider.start_box_of(g)
+        blo, bhi = cost.bounds_of(g)
+        slo, shi = cost.start_box_of(g)
         lo.append(max(blo, slo))
         hi.append(min(bhi, shi))
     return np.array(lo), np.array(hi)
@@ -88,7 +87,7 @@ def _stable(cost: GrayBoxCost, x) -> bool:
     """
     if cost.loop.layout.n_state > LARGE_LOOP and not np.isfinite(cost.value(x)):
         return False
-    return cost.loop.is_stable(cost.full_gains(x))
+    return cost.is_stable(x)
 
 
 def draw_starts(cost: GrayBoxCost, n_starts: int, seed: int, max_rounds: int = 200):
@@ -154,10 +153,25 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
         ``failed`` if IPOPT raised or did not succeed, ``unstable`` if it ended at gains with a
         diverging or unstable loop, else ``converged``.
     """
-    objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
+    scale = getattr(cost, "variable_scale", None)
+    ipopt_options = {**getattr(cost, "ipopt_defaults", {}), **(ipopt_options or {})}
+    if scale is None:
+        objective = Objective(len(x0), cost.value, cost.gradient, cost.hessian)
+    else:
+        # IPOPT regularises with a multiple of the identity: with delays [s] next to gains
+        # [N m/rad] it must see variables of comparable size (docs/structure.md).
+        scale = np.asarray(scale, dtype=float)
+        objective = Objective(len(x0), lambda u: cost.value(u * scale),
+                              lambda u: cost.gradient(u * scale) * scale,
+                              lambda u: cost.hessian(u * scale) * np.outer(scale, scale))
     t0 = time.perf_counter()
     try:
-        x, stats = solve(objective, x0, lower, upper, ipopt_options)
+        if scale is None:
+            x, stats = solve(objective, x0, lower, upper, ipopt_options)
+        else:
+            u, stats = solve(objective, np.asarray(x0) / scale, np.asarray(lower) / scale,
+                             np.asarray(upper) / scale, ipopt_options)
+            x = u * scale
     except Exception as exc:  # a start that crashes is a failed start, not a failed fit
         return StartRecord(index, tuple(map(float, x0)), tuple(map(float, x0)), float("nan"),
                            "failed", f"{type(exc).__name__}: {exc}", -1,
@@ -168,7 +182,7 @@ def run_start(cost: GrayBoxCost, index: int, x0, lower, upper, ipopt_options=Non
     value = cost.value(x)
     if not stats["success"]:
         status, reason = "failed", stats["return_status"]
-    elif not np.isfinite(value) or not cost.loop.is_stable(cost.full_gains(x)):
+    elif not np.isfinite(value) or not cost.is_stable(x):
         status, reason = "unstable", "converged to gains with an unstable closed loop"
     else:
         status, reason = "converged", stats["return_status"]
@@ -189,7 +203,7 @@ def bounds(cost: GrayBoxCost):
     lower, upper : ndarray, shape (p,)
         Per free gain, in its unit (:data:`bikeopt.model.ridermodel.GAIN_UNITS`).
     """
-    pairs = [cost.loop.rider.bounds_of(g) for g in cost.free]
+    pairs = [cost.bounds_of(g) for g in cost.free]
     return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 
 
@@ -221,6 +235,32 @@ def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, 
     rejected : int
     """
     starts, rejected = draw_starts(cost, n_starts, seed, max_rounds)
+    records = solve_starts(cost, starts, ipopt_options, progress)
+    for i in range(len(starts), n_starts):
+        nan = tuple(float("nan") for _ in cost.free)
+        records.append(StartRecord(i, nan, nan, float("nan"), "failed",
+                                   f"no stable start found among {rejected} candidates in the "
+                                   "start box", 0, 0.0))
+        if progress is not None:
+            progress(records[-1])
+    return records, rejected
+
+
+def solve_starts(cost, starts, ipopt_options=None, progress=None) -> list:
+    """Solve from given starts, in order of their initial cost.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+    starts : ndarray, shape (n, p)
+    ipopt_options : dict, optional
+    progress : callable, optional
+        Called with each :class:`StartRecord` as it finishes.
+
+    Returns
+    -------
+    list of StartRecord
+    """
     if len(starts):
         initial = np.array([cost.value(x) for x in starts])
         starts = starts[np.argsort(np.where(np.isfinite(initial), initial, np.inf),
@@ -231,11 +271,4 @@ def multistart(cost: GrayBoxCost, n_starts: int, seed: int, ipopt_options=None, 
         records.append(run_start(cost, i, x0, lower, upper, ipopt_options))
         if progress is not None:
             progress(records[-1])
-    for i in range(len(starts), n_starts):
-        nan = tuple(float("nan") for _ in cost.free)
-        records.append(StartRecord(i, nan, nan, float("nan"), "failed",
-                                   f"no stable start found among {rejected} candidates in the "
-                                   "start box", 0, 0.0))
-        if progress is not None:
-            progress(records[-1])
-    return records, rejected
+    return records

@@ -25,6 +25,7 @@ from bikeopt.estimation.experiment import (
     experiment_from_dict,
 )
 from bikeopt.estimation.given import GivenRuns
+from bikeopt.estimation.structural import StructuralCost
 from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model.bicycle import BicycleModel
 from bikeopt.model.neuromuscular import NeuromuscularParameters, schwab2013
@@ -192,7 +193,10 @@ class IdentificationProblem:
                           dt=self.dt)
 
     def build(self, products=None) -> tuple[GrayBoxCost, dict]:
-        """The :class:`GrayBoxCost` on this problem's data, and the data's provenance.
+        """The cost on this problem's data, and the data's provenance.
+
+        A :class:`GrayBoxCost` of the free gains, or with delays or neuromuscular parameters
+        free (``rider.structure``) a :class:`~bikeopt.estimation.structural.StructuralCost`.
 
         Parameters
         ----------
@@ -207,6 +211,9 @@ class IdentificationProblem:
         loop = self.loop()
         channels = tuple(c for c in TARGET_CHANNELS if c in loop.output_names)
         runs, info = self.data.load(self.speed, channels, products, rate=1.0 / self.dt)
+        if self.rider.structure:
+            return StructuralCost(self.plant, self.speed, self.rider, self.neuromuscular,
+                                  self.dt, runs, self.cost), info
         return GrayBoxCost(loop, runs, self.cost, loop.rider.free_gains), info
 
     def to_dict(self) -> dict:
@@ -250,6 +257,9 @@ class IdentificationProblem:
                  + (f", internal model {rider.internal_model.name}"
                     if rider.predictor and rider.internal_model is not None else ""),
                  f"  fixed gains: {fixed}",
+                 *([ "  also estimated: " + ", ".join(
+                     f"{p.name} in [{p.lower:g}, {p.upper:g}] {p.unit}" for p in rider.structure)]
+                   if rider.structure else []),
                  "  bounds: " + ", ".join(f"{g} in [{_b(lo)}, {_b(hi)}]"
                                           for g, lo, hi in rider.bounds if g in rider.free_gains),
                  f"  data: {self.data.describe()}",

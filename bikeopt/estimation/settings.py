@@ -49,6 +49,10 @@ class FitSettings:
         Bias correction by indirect inference (:mod:`bikeopt.estimation.correction`):
         ``auto`` for estimators on non-parametric outputs (the effort term and the FIR step
         bias them), ``on`` for every fit on a dataset, ``off`` never.
+    structure_starts : int
+        With delays or neuromuscular parameters free: IPOPT starts of the whole parameter
+        vector from the best gains-only fit, the first at the structure's nominal values, the
+        others space-filling in its start box (docs/structure.md).
     """
 
     starts: int = 16
@@ -60,10 +64,12 @@ class FitSettings:
     scores: str = "auto"
     profile: bool = True
     correct: str = "auto"
+    structure_starts: int = 4
 
     def __post_init__(self):
         where = "fit settings"
         _whole("starts", self.starts, 1, where)
+        _whole("structure_starts", self.structure_starts, 1, where)
         _whole("seed", self.seed, 0, where)
         _whole("max_rounds", self.max_rounds, 1, where)
         if not (isinstance(self.tolerance, (int, float)) and math.isfinite(self.tolerance)

@@ -1,0 +1,347 @@
+"""The gray-box cost with delays and neuromuscular parameters estimated with the gains.
+
+:class:`StructuralCost` is :class:`~bikeopt.estimation.cost.GrayBoxCost` whose decision
+variables are the free gains followed by the rider model's ``structure``
+(:mod:`bikeopt.model.structure`): per sensory modality a delay [s], and ``omega_c`` [rad/s] and
+``zeta`` [-]. At every point it builds the loop at those values (fractional delays
+interpolated, the exact ZOH at that filter) and differentiates it exactly
+(:mod:`bikeopt.loop.extended`): the gradient from one adjoint pass plus the injections, the
+Hessian from one loop run per parameter. With an empty structure a problem builds the plain
+:class:`GrayBoxCost`, so gains-only fits are unchanged (docs/structure.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.cost import GrayBoxCost
+from bikeopt.loop.closedloop import ClosedLoop
+from bikeopt.loop.extended import LoopDerivatives, LoopParameter
+from bikeopt.model.delays import DelaySet
+from bikeopt.model.neuromuscular import NeuromuscularParameters
+
+DELAY_SCALE = 0.025
+"""Scale of a delay in the identifiability analysis [s]: with its threshold 0.1, a delay is
+determined when its predicted standard deviation is at most 2.5 ms (a 95 % interval of about
++-5 ms)."""
+
+
+class StructuralCost(GrayBoxCost):
+    """``V_N`` as a function of the free gains, delays and neuromuscular parameters.
+
+    IPOPT sees the variables scaled by their start boxes (:attr:`variable_scale`) and stops
+    at :attr:`ipopt_defaults`: a delay's second derivative jumps at grid points (the cubic
+    interpolation is once continuously differentiable across them), so near one the last
+    Newton steps only refine the cost in its eleventh digit.
+
+    Parameters
+    ----------
+    plant : BicycleModel
+    speed : float
+        [m/s].
+    rider : RiderModel
+        With a non-empty ``structure``; its delays and ``neuromuscular`` are the values of the
+        parameters it does not free.
+    neuromuscular : NeuromuscularParameters
+    dt : float
+        [s].
+    runs : sequence of FitRun
+    terms : sequence of CostTerm
+    """
+
+    def __init__(self, plant, speed, rider, neuromuscular, dt, runs, terms):
+        if not rider.structure:
+            raise BikeoptInputError("rider", rider.kind, "a model with free delays or "
+                                    "neuromuscular parameters (else use GrayBoxCost)")
+        if rider.predictor and rider.internal_model not in (None, plant):
+            raise BikeoptInputError("internal model", rider.internal_model.name,
+                                    "a perfect internal model for a fitted structure")
+        self.plant, self.speed, self.dt = plant, float(speed), float(dt)
+        self.rider, self.base_neuromuscular = rider, neuromuscular
+        self.structure = tuple(rider.structure)
+        self.windows = {c: p.upper for p in self.structure if p.kind == "delay"
+                        for c in p.channels}
+        self.state_inputs = any(p.kind == "neuromuscular" for p in self.structure)
+        self._loops: dict = {}
+        super().__init__(self._loop_at(self.nominal_structure()), runs, terms, rider.free_gains)
+        self.n_gains = len(self.free)
+        self.free = self.free + tuple(p.name for p in self.structure)
+        self.parameters = tuple(
+            [LoopParameter(g, "gain", (g,)) for g in rider.free_gains]
+            + [LoopParameter(p.name, p.kind, p.channels if p.kind == "delay" else (p.name,))
+               for p in self.structure])
+        self._inputs = None  # the inputs depend on the delays: built with each loop
+
+    ipopt_defaults = {"ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
+                      "ipopt.acceptable_iter": 5, "ipopt.acceptable_obj_change_tol": 1e-10}
+    """IPOPT options of a structural fit, under :attr:`FitSettings.ipopt`."""
+
+    @property
+    def variable_scale(self) -> np.ndarray:
+        """Scale of every decision variable for IPOPT: the width of its start box."""
+        return np.array([hi - lo for lo, hi in (self.start_box_of(n) for n in self.free)])
+
+    def nominal_structure(self) -> np.ndarray:
+        """The structure's values in the rider model and the problem's filter."""
+        delays, nm = self.rider.delays.as_dict(), self.base_neuromuscular
+        return np.array([delays[p.channels[0]] if p.kind == "delay" else getattr(nm, p.name)
+                         for p in self.structure])
+
+    def _loop_at(self, values) -> ClosedLoop:
+        return self._entry(values)[0]
+
+    def _entry(self, values):
+        """``(loop, inputs per run)`` at the structure's ``values`` (a few kept)."""
+        key = tuple(float(v) for v in values)
+        if key not in self._loops:
+            delays = self.rider.delays.as_dict()
+            nm = {"omega_c": self.base_neuromuscular.omega_c,
+                  "zeta": self.base_neuromuscular.zeta}
+            for p, v in zip(self.structure, key, strict=True):
+                v = min(max(v, p.lower), p.upper)  # IPOPT may step 1e-8 past a bound
+                if p.kind == "delay":
+                    delays.update({c: v for c in p.channels})
+                else:
+                    nm[p.name] = v
+            rider = self.rider.with_delays(DelaySet.from_dict(delays, self.rider.channels))
+            loop = ClosedLoop(self.plant, self.speed, rider,
+                              neuromuscular=NeuromuscularParameters(**nm, source="fitted"),
+                              dt=self.dt, windows=self.windows, state_inputs=self.state_inputs)
+            runs = getattr(self, "runs", None)
+            if len(self._loops) >= 4:
+                self._loops.pop(next(iter(self._loops)))
+            self._loops[key] = (loop, None if runs is None else [loop.inputs(r.w) for r in runs])
+        loop, inputs = self._loops[key]
+        if inputs is None and getattr(self, "runs", None) is not None:
+            inputs = [loop.inputs(r.w) for r in self.runs]
+            self._loops[key] = (loop, inputs)
+        return loop, inputs
+
+    # -- the parameter vector -------------------------------------------------------------------
+    def full_gains(self, theta) -> np.ndarray:
+        """All gains of the model from ``theta`` (its first entries are the free gains).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+            Free gains, then the structure's values, in the order of :attr:`free`.
+
+        Returns
+        -------
+        ndarray, shape (n_gains,)
+        """
+        return super().full_gains(np.asarray(theta, dtype=float)[: self.n_gains])
+
+    def loop_at(self, theta) -> ClosedLoop:
+        """The loop at the structure's values in ``theta``.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        ClosedLoop
+        """
+        return self._entry(np.asarray(theta, dtype=float)[self.n_gains:])[0]
+
+    def bounds_of(self, name: str) -> tuple[float, float]:
+        """Bounds of a gain or a structural parameter, in its unit.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        tuple of (float, float)
+        """
+        for p in self.structure:
+            if p.name == name:
+                return p.lower, p.upper
+        return super().bounds_of(name)
+
+    def start_box_of(self, name: str) -> tuple[float, float]:
+        """The start box of a gain or a structural parameter.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        tuple of (float, float)
+        """
+        for p in self.structure:
+            if p.name == name:
+                return p.start_low, p.start_high
+        return super().start_box_of(name)
+
+    def is_stable(self, theta) -> bool:
+        """Whether the loop at ``theta`` (gains and structure) is stable.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        bool
+        """
+        return self.loop_at(theta).is_stable(self.full_gains(theta))
+
+    def units(self) -> dict:
+        """Unit of every gain and structural parameter."""
+        return self.rider.units()
+
+    def scales(self, theta) -> np.ndarray:
+        """Scales of the identifiability analysis: ``|theta|``, a delay :data:`DELAY_SCALE`.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        ndarray, shape (p,)
+        """
+        s = super().scales(theta)
+        for k, p in enumerate(self.structure):
+            if p.kind == "delay":
+                s[self.n_gains + k] = DELAY_SCALE
+        return s
+
+    # -- simulation and derivatives ------------------------------------------------------------
+    def _simulate(self, theta):
+        key = tuple(np.asarray(theta, dtype=float))
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        loop, inputs = self._entry(np.asarray(theta, dtype=float)[self.n_gains:])
+        self.loop = loop
+        K = self.full_gains(theta)
+        outs = [loop.run(U, K) for U in inputs]
+        self._last = (key, outs)
+        return outs
+
+    def _parts(self, theta, hessian: bool):
+        """Per run: ``(gradient, Hessian or None, sensitivities or None)`` at ``theta``.
+
+        The last result is kept: IPOPT asks for the gradient and the Hessian at each iterate,
+        and the Hessian's pass yields the gradient too."""
+        key = tuple(np.asarray(theta, dtype=float))
+        cached = getattr(self, "_last_parts", None)
+        if cached is not None and cached[0] == key and (cached[1] or not hessian):
+            return cached[2]
+        parts = self._compute_parts(theta, hessian)
+        self._last_parts = (key, hessian, parts)
+        return parts
+
+    def _compute_parts(self, theta, hessian: bool):
+        outs = self._simulate(theta)
+        K = self.full_gains(theta)
+        derivs = LoopDerivatives(self.loop, self.parameters)
+        parts = []
+        for i, (run, out) in enumerate(zip(self.runs, outs, strict=True)):
+            if self._diverged(out):
+                return None
+            d_out, curv = np.zeros_like(out), np.zeros_like(out)
+            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
+                c = 2.0 * t.weight / t.scale**2 / self.n_samples
+                d_out[:, col] += c * t.scale * e
+                curv[:, col] += c
+            parts.append(derivs.derivatives(out, run.w, K, d_out, curv if hessian else None))
+        return parts
+
+    def _gradient(self, theta) -> np.ndarray:
+        # IPOPT asks for the gradient at an accepted iterate and then for the Hessian there:
+        # one pass yields both.
+        parts = self._parts(theta, hessian=True)
+        if parts is None:
+            return np.full(len(self.free), np.nan)
+        return sum(g for g, _, _ in parts)
+
+    def hessian(self, theta) -> np.ndarray:
+        """Exact ``d2V_N/dtheta2`` over gains and structure: one run per parameter and data run.
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        ndarray, shape (p, p)
+            NaN everywhere when the loop diverges.
+        """
+        self.evaluations["hessian"] += 1
+        parts = self._parts(theta, hessian=True)
+        n = len(self.free)
+        if parts is None:
+            return np.full((n, n), np.nan)
+        return sum(H for _, H, _ in parts)
+
+    def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked weighted residuals and their exact Jacobian (as :meth:`GrayBoxCost.jacobian`).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        r : ndarray, shape (n_terms * N,)
+        J : ndarray, shape (n_terms * N, p)
+        """
+        outs = self._simulate(theta)
+        K = self.full_gains(theta)
+        derivs = LoopDerivatives(self.loop, self.parameters)
+        rs, Js = [], []
+        for i, (run, out) in enumerate(zip(self.runs, outs, strict=True)):
+            sens = [derivs.sensitivity(derivs.injection(p, out, K, run.w), K)
+                    for p in self.parameters]
+            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
+                s = np.sqrt(t.weight)
+                rs.append(s * e)
+                Js.append(s * np.column_stack([j[:, col] for j in sens]) / t.scale)
+        return np.concatenate(rs), np.vstack(Js)
+
+
+def structure_starts(cost: StructuralCost, gains, n: int, seed: int, max_rounds: int = 50):
+    """Starts of a structural fit: the best gains with the structure at nominal, then drawn.
+
+    Parameters
+    ----------
+    cost : StructuralCost
+    gains : array_like, shape (n_free_gains,)
+        The best gains-only estimate at the nominal structure.
+    n : int
+        Starts wanted.
+    seed : int
+        Seed of the Latin hypercube over the structure's start box.
+    max_rounds : int
+        Hypercubes drawn at most for stable starts.
+
+    Returns
+    -------
+    starts : ndarray, shape (n_found, p)
+    rejected : int
+        Drawn starts whose loop was unstable.
+    """
+    from scipy.stats import qmc
+
+    gains = np.asarray(gains, dtype=float)
+    starts = [np.concatenate([gains, cost.nominal_structure()])]
+    lo = np.array([p.start_low for p in cost.structure])
+    hi = np.array([p.start_high for p in cost.structure])
+    sampler = qmc.LatinHypercube(d=len(lo), seed=np.random.default_rng(seed))
+    rejected = 0
+    for _ in range(max_rounds):
+        if len(starts) >= n:
+            break
+        for z in qmc.scale(sampler.random(n), lo, hi):
+            x = np.concatenate([gains, z])
+            if len(starts) < n and np.isfinite(cost.value(x)) and cost.is_stable(x):
+                starts.append(x)
+            elif len(starts) < n:
+                rejected += 1
+    return np.array(starts[:n]), rejected

@@ -1,0 +1,74 @@
+"""Sensory delays and neuromuscular dynamics of a VDROP rider under lateral pulls (issue 15).
+
+The thesis fixed what this problem estimates: the sensory delays (3.3.2: vestibular 50 ms,
+muscle spindles and Golgi tendon organs 25 ms, vision 200 ms) and the neuromuscular filter
+(eq. 3.10-3.11: ``omega_c = 2 pi 2.17`` rad/s, ``zeta = 1/sqrt(2)``), and named an analysis of
+the rider's sensory dynamics including delays as open work (chapter 1). The method:
+
+Plant (3.2.1)
+    The steer-by-wire bicycle of Table 3.6 with heading and the lateral force at the seat post
+    (eq. 3.1-3.9), haptics on.
+Conditions
+    Haptics on with torque feedback, and without it (``K_Tdelta = 0``). With torque feedback
+    the filter is not determined: feedback of the (perfectly predicted) torque around it is
+    another second-order filter, so only ``omega_c^2 (1 + K_Tdelta)``, ``zeta omega_c`` and
+    ``omega_c^2 K`` reach the outputs (docs/structure.md).
+Rider (3.2.2, 3.3.3)
+    ``a = -K s`` on ``s = [phi', delta', phi, delta, psi, T_delta]`` through the VDROP with a
+    perfect internal model. Estimated with the six gains: one delay per sensory modality,
+    ``tau_vestibular`` (``phi'``), ``tau_proprioceptive`` (``delta'``, ``delta``),
+    ``tau_golgi`` (``T_delta``), ``tau_visual`` (``phi``, ``psi``), each in [0, 300] ms and
+    interpolated between the 5 ms grid steps (docs/structure.md); and ``omega_c`` in
+    [0.5, 10] Hz, ``zeta`` in [0.1, 3], entering through the exact ZOH of the combined plant.
+Data
+    The measured signals of one rider's haptics-on runs at the speed (no FIR step): the
+    estimator ``oe-measured`` (docs/estimators.md).
+Objective
+    Output error on every measured lateral signal, ``V_N = 1/N sum_k [(phi_hat - phi)^2 +
+    (delta_hat - delta)^2 + (psi_hat - psi)^2] / 0.4^2 + (T_delta_hat - T_delta)^2 / 10^2``
+    (the scales of eq. 3.12): the torque carries the neuromuscular filter's signature.
+Bounds
+    The thesis's (3.2.3) with ``K_phi`` and ``K_psi`` widened to +-1000.
+Identifiability
+    ``bikeopt identifiability problems/vdrop_structure_lateral.py`` says, before fitting, which
+    of the twelve parameters the pulls determine. With a perfect internal model the torque
+    channel's prediction error is zero whatever its delay, so ``tau_golgi`` is not
+    determined at all.
+Solve
+    IPOPT with exact derivatives: the gains-only multistart at the thesis's structure, then
+    four starts of all twelve parameters from its best point (``FitSettings.structure_starts``).
+Comparison
+    ``python problems/vdrop_structure_lateral.py`` fits the built-in data, whose riders have the
+    thesis's structure, and prints the estimates beside it; ``benchmarks/bench_structure.py``
+    checks recovery on riders with drawn delays and filters.
+"""
+
+from bikeopt.estimation import FitSettings, MeasuredSignals, fit_term
+from bikeopt.model.riders import vdrop
+from bikeopt.thesis.conditions import lateral_problem
+
+GRID = {"condition": ["haptics-on", "no-torque-feedback"], "speed": [2.8, 5.7]}
+SETTINGS = FitSettings(starts=16, seed=0, structure_starts=4)
+STRUCTURE_COST = (fit_term("phi", 1.0, 0.4), fit_term("delta", 1.0, 0.4),
+                  fit_term("psi", 1.0, 0.4), fit_term("T_delta", 1.0, 10.0))
+WIDE = {"K_phi": (-1000.0, 1000.0), "K_psi": (-1000.0, 1000.0)}
+"""Bounds widened from the thesis's +-250 (3.2.3): the table's K_phi at 2.8 m/s is -248.74, and a
+bound that close would hide a bias (docs/estimators.md)."""
+
+
+def problem(condition="haptics-on", speed=2.8, dataset="default:lateral", rider="rider01"):
+    """Gains, modality delays and the neuromuscular filter of one rider at one speed."""
+    model = vdrop().with_bounds(**WIDE).with_free_delays().with_free_neuromuscular()
+    data = MeasuredSignals(dataset=dataset, subset="train", condition="haptics-on", rider=rider)
+    return lateral_problem(model, condition, speed, table="3.4", data=data, cost=STRUCTURE_COST,
+                           name=f"vdrop-structure/{condition}/{rider}/{speed:g}",
+                           description="VDROP gains, sensory delays and neuromuscular filter")
+
+
+if __name__ == "__main__":
+    from bikeopt.estimation import fit
+
+    result = fit(problem(), SETTINGS)
+    for name, value in result.estimates.items():
+        lo, hi = result.interval_95[name]
+        print(f"{name:20s} {value:10.4g}  [{lo:.4g}, {hi:.4g}] {result.units[name]}")
