@@ -98,7 +98,7 @@ def test_zero_spread_riders_have_their_models_table_gains(model, speeds, conditi
     kind = "steering" if model == "cocontraction" else "lateral"
     settings = default_settings(kind, riders=1, spread=0.0, model=model, speeds=speeds,
                                 conditions=conditions)
-    gains, loops, _, attempts = draw_rider(settings, 0)
+    gains, loops, _, attempts, _ = draw_rider(settings, 0)
     assert attempts == 1 and set(gains) == {(c, v) for c in conditions for v in speeds}
     for (cond, v), g in gains.items():
         expected = table_4_1(v) if kind == "steering" else lateral_gains(TABLES[model], cond, v)

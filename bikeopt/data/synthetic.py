@@ -65,7 +65,7 @@ def _rider_runs(settings: SynthSettings, index: int, subset: str):
 
     Returns the rider's name, its truth record and, per run, ``(Run, truth signals, facts)``.
     """
-    gains, loops, z, attempts = draw_rider(settings, index)
+    gains, loops, z, attempts, structure = draw_rider(settings, index)
     rider = rider_name(index)
     n = int(round(settings.duration * settings.sample_rate))
     time = np.arange(n) / settings.sample_rate
@@ -80,6 +80,8 @@ def _rider_runs(settings: SynthSettings, index: int, subset: str):
             facts.update(rider=rider, speed=v, condition=cond)
             runs.append((run, truth, facts))
     record = {"subset": subset, "z": [float(v) for v in z], "attempts": attempts}
+    if structure is not None:
+        record["structure"] = structure
     return rider, record, runs
 
 

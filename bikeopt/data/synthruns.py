@@ -20,13 +20,14 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from bikeopt.data import population, pulses, recording
+from bikeopt.data import population, pulses, recording, riderstructure
 from bikeopt.data.format import SIGNALS, SUBSETS
 from bikeopt.data.synthsettings import SynthSettings
 from bikeopt.data.upperbody import relative_roll
 from bikeopt.errors import BikeoptInputError
 
-_STREAM_SPLIT, _STREAM_RIDER, _STREAM_PULSES, _STREAM_REMNANT, _STREAM_SENSOR = range(5)
+(_STREAM_SPLIT, _STREAM_RIDER, _STREAM_PULSES, _STREAM_REMNANT, _STREAM_SENSOR,
+ _STREAM_STRUCTURE) = range(6)
 
 
 class UnstableGainsError(BikeoptInputError):
@@ -135,6 +136,9 @@ def draw_rider(settings: SynthSettings, index: int):
         The accepted standard normals.
     attempts : int
         Draws made.
+    structure : dict or None
+        The drawn delays and neuromuscular parameters by name
+        (:mod:`bikeopt.data.riderstructure`), None with the thesis's structure.
 
     Raises
     ------
@@ -145,6 +149,9 @@ def draw_rider(settings: SynthSettings, index: int):
     rng = _rng(settings, _STREAM_RIDER, index)
     names = population.LATERAL_GAINS if settings.kind == "lateral" else population.STEERING_GAINS
     rider = recording.rider_model(settings.kind, settings.model, settings.delay_scale)
+    nm, structure = None, None
+    if settings.structure == "drawn":
+        rider, nm, structure = riderstructure.draw(_rng(settings, _STREAM_STRUCTURE, index), rider)
     # At spread 0 every draw is the table's gains: one draw decides, and every run is checked
     # so that the error can list all the unstable ones.
     exhaustive = settings.spread == 0
@@ -161,7 +168,7 @@ def draw_rider(settings: SynthSettings, index: int):
         loops, stable = {}, True
         # haptics-off loops (general form) reject most proposals: try them first
         for (cond, v), g in sorted(proposal.items(), key=lambda item: item[0][0] != "haptics-off"):
-            loop = recording.make_loop(settings.kind, cond, v, g, rider=rider)
+            loop = recording.make_loop(settings.kind, cond, v, g, neuromuscular=nm, rider=rider)
             if loop.spectral_radius > settings.max_spectral_radius:
                 _count(rejected, (cond, v), "unstable", loop.spectral_radius)
                 stable = False
@@ -169,7 +176,7 @@ def draw_rider(settings: SynthSettings, index: int):
                     break
             loops[cond, v] = loop
         if stable:
-            return proposal, loops, z, attempt
+            return proposal, loops, z, attempt, structure
     raise _unstable(settings, index, rider, rejected, attempts)
 
 

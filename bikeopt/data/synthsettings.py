@@ -70,7 +70,8 @@ DIFFICULTIES.update({
                        for kind in ("lateral", "steering")}
     for name, keys in MECHANISMS.items()})
 
-_EXTRA_DEFAULTS = {"remnant_cutoff": 0.0, "delay_scale": 1.0, "upper_body": None}
+_EXTRA_DEFAULTS = {"remnant_cutoff": 0.0, "delay_scale": 1.0, "upper_body": None,
+                   "structure": "thesis"}
 """Settings added after generator version 1, at the value that leaves the bytes unchanged."""
 
 
@@ -119,6 +120,10 @@ class SynthSettings:
         rounded to the 5 ms grid; 1 leaves them equal.
     upper_body : UpperBody or None
         Unmodelled frame roll relative to the trunk (lateral only).
+    structure : {"thesis", "drawn"}
+        ``thesis``: every rider has the model's delays and Schwab et al.'s neuromuscular
+        filter; ``drawn``: each rider draws a delay per sensory modality and ``omega_c``,
+        ``zeta`` from :data:`bikeopt.data.riderstructure.RANGES` (recorded in the truth).
     """
 
     kind: str
@@ -138,6 +143,7 @@ class SynthSettings:
     remnant_cutoff: float = 0.0
     delay_scale: float = 1.0
     upper_body: UpperBody | None = None
+    structure: str = "thesis"
 
     def __post_init__(self):
         where = "synthetic settings"
@@ -187,6 +193,10 @@ class SynthSettings:
         if not (_real(self.remnant_cutoff) and 0 <= self.remnant_cutoff < nyquist):
             raise BikeoptInputError("remnant_cutoff", self.remnant_cutoff, "0 (white) or a "
                                     f"corner frequency in (0, {nyquist:g}) Hz", where)
+        if self.structure not in ("thesis", "drawn"):
+            raise BikeoptInputError("structure", self.structure, "'thesis' (the thesis's delays "
+                                    "and neuromuscular filter) or 'drawn' (per rider, "
+                                    "bikeopt.data.riderstructure)", where)
         if not (_real(self.delay_scale) and 0 < self.delay_scale <= 5):
             raise BikeoptInputError("delay_scale", self.delay_scale, "a factor in (0, 5]",
                                     where)

@@ -54,6 +54,37 @@ def truth_gains(dataset: Dataset, run_id: str) -> dict[str, float]:
     return {name: float(gains[name]) for name in order}
 
 
+def truth_structure(dataset: Dataset, run_id: str) -> dict[str, float]:
+    """The delays and neuromuscular parameters that generated run ``run_id``.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        A dataset with ground truth.
+    run_id : str
+        A run listed in the ground truth.
+
+    Returns
+    -------
+    dict of str -> float
+        ``tau_<modality>`` [s], ``omega_c`` [rad/s], ``zeta`` [-]: the rider's drawn values
+        (:mod:`bikeopt.data.riderstructure`), or with the thesis's structure its delays per
+        modality and the model's neuromuscular filter.
+    """
+    from bikeopt.model.structure import delay_groups
+
+    rider = _run_truth(dataset, run_id, "runs")["rider"]
+    record = dataset.truth["riders"][rider]
+    if "structure" in record:
+        return {k: float(v) for k, v in record["structure"].items()}
+    model = dataset.truth["model"]
+    delays = model["delays"]
+    out = {f"tau_{g}": float(delays[c[0]]) for g, c in delay_groups(list(delays)).items()
+           if model["rider"] != "zero-delay"}
+    out.update({k: float(v) for k, v in model["neuromuscular"].items()})
+    return out
+
+
 def truth_signals(dataset: Dataset, run_id: str) -> dict[str, np.ndarray]:
     """Noise-free signals of run ``run_id`` on the 5 ms simulation grid.
 
