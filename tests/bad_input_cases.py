@@ -435,4 +435,15 @@ CASES = [
     Case("run-speeds-not-in-data", ("run", "p.py", "--speeds", "3.0"),
          ("--speeds", "3.0", "2.8"), problem_file("p.py", data="'data'", signature="speed=3.0"),
          data=True),
+    # Delays and the neuromuscular filter as parameters (docs/structure.md).
+    Case("run-free-delays-of-zero-delay", ("run", "p.py"),
+         ("model", "'zero-delay'", "a model with delays"),
+         problem_file("p.py", rider="zero_delay().with_free_delays()")),
+    Case("run-free-delays-bad-bounds", ("run", "p.py"),
+         ("bounds of tau_vestibular", "(-0.1, 0.3)", "a lower bound >= 0 s"),
+         problem_file("p.py", body="from bikeopt.model.riders import vdrop\n",
+                      rider="vdrop().with_free_delays(bounds=(-0.1, 0.3))")),
+    Case("identifiability-at-unknown-parameter",
+         ("identifiability", "p.py", "--at", "tau_smell=0.1"),
+         ("--at", "'tau_smell'", "a free parameter"), file("p.py", VDROP_FILE), data=True),
 ]

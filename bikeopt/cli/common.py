@@ -66,11 +66,7 @@ def distinct_float_list(text: str) -> list[float]:
         If a part is not a number or a value is given twice (it would select one grid point
         twice).
     """
-    values = float_list(text)
-    twice = next((v for i, v in enumerate(values) if v in values[:i]), None)
-    if twice is not None:
-        raise expected(text, f"different values ({twice:g} is given twice)")
-    return values
+    return _refuse_repeats(text, float_list(text), "values", "{:g}")
 
 
 def speed_range(text: str) -> tuple[float, float, float]:
@@ -133,10 +129,14 @@ def distinct_names(text: str) -> tuple[str, ...]:
     -------
     tuple of str
     """
-    parts = names(text)
+    return _refuse_repeats(text, names(text), "names", "{!r}")
+
+
+def _refuse_repeats(text: str, parts, what: str, show: str):
+    """``parts`` unless one is given twice (it would select one grid point twice)."""
     twice = next((p for i, p in enumerate(parts) if p in parts[:i]), None)
     if twice is not None:
-        raise expected(text, f"different names ({twice!r} is given twice)")
+        raise expected(text, f"different {what} ({show.format(twice)} is given twice)")
     return parts
 
 

@@ -1,0 +1,224 @@
+"""Recovery of sensory delays and the neuromuscular filter, and the cost of estimating them.
+
+Each realization is one synthetic VDROP rider (spread 0: the thesis's Table 3.4 gains, with and
+without torque feedback) whose
+delays per modality and neuromuscular ``omega_c``, ``zeta`` are drawn
+(``SynthSettings.structure = "drawn"``, ranges in :data:`bikeopt.data.riderstructure.RANGES`), at
+one speed, haptics on, 60 s at 1 kHz, default noise, seeded. As a user would: the dataset is
+written, ``problems/vdrop_structure_lateral.py`` builds the problem on it, and then
+
+1. the identifiability analysis at the truth (HAC information of the problem's residuals there,
+   delays on a 25 ms scale so that "determined" means a predicted sd of at most 2.5 ms,
+   ``bikeopt.estimation.structural.DELAY_SCALE``) says which parameters the pulls determine;
+2. the fit of gains, delays and filter (``--starts`` gains-only starts, 2 structural starts)
+   gives estimates and 95 % intervals (HAC sandwich);
+3. the gains-only fit of the same data at the thesis's structure is timed alongside.
+
+Per case and parameter the table gives how often the analysis calls it determined, the bias and
+spread of the estimates, how often a delay lands within 5 ms of the truth (``omega_c``: within
+5 %), and the coverage of the intervals. Targets (issue 15): for every determined delay within
+5 ms in at least 90 % and coverage 90-98 %; ``omega_c`` within 5 %; a structural fit at most 10
+gains-only fits (median ratio of wall times, same run).
+
+Rows are appended to ``OUT/rows.jsonl`` as realizations finish: a rerun continues.
+
+Run: python benchmarks/bench_structure.py [--realizations 30] [--workers 1] [--starts 8]
+     [--cases vdrop-2.8,vdrop-5.7,vdrop-ntf-2.8,vdrop-ntf-5.7] [--out results/structure]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from concurrent.futures import FIRST_COMPLETED, wait
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from bikeopt.runtime import single_blas_thread
+
+single_blas_thread()
+
+from bikeopt.data import riderstructure, synthetic  # noqa: E402
+from bikeopt.data.loader import load_dataset  # noqa: E402
+from bikeopt.data.pulses import draw_pulses, pulse_train  # noqa: E402
+from bikeopt.data.synthsettings import SENSOR_STD, single_run_settings  # noqa: E402
+from bikeopt.data.truth import truth_gains, truth_structure  # noqa: E402
+from bikeopt.estimation import FitRun, FitSettings, GivenRuns, fit  # noqa: E402
+from bikeopt.estimation.assess import assess  # noqa: E402
+from bikeopt.estimation.problemfile import load_problem_file  # noqa: E402
+from bikeopt.parallel import ProcessPool  # noqa: E402
+from bikeopt.thesis.published import lateral_gains  # noqa: E402
+
+CASES = {"vdrop-2.8": ("haptics-on", 2.8), "vdrop-5.7": ("haptics-on", 5.7),
+         "vdrop-ntf-2.8": ("no-torque-feedback", 2.8), "vdrop-ntf-5.7": ("no-torque-feedback", 5.7)}
+"""Case -> (model condition, speed). Without torque feedback the generator has no riders (its
+tables are the thesis's with ``T_delta`` feedback): those runs are simulated here with the
+generator's default noise (white remnant of ``remnant_std`` on the 5 ms grid; the sensor noise
+of ``SENSOR_STD``, white at 1 kHz, so ``std / sqrt(5)`` on the 5 ms grid after resampling)."""
+PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "vdrop_structure_lateral.py"
+
+
+def _generated(condition, speed, seed, tmp):
+    """The problem on a generated dataset (haptics on) or on simulated runs, and the truth."""
+    factory = load_problem_file(PROBLEM)
+    settings = single_run_settings("vdrop", speed, seed=3000 + seed, structure="drawn")
+    if condition == "haptics-on":
+        folder = synthetic.synthesize(settings, Path(tmp) / "data", workers=1)
+        dataset = load_dataset(folder)
+        run = dataset.runs[0].run_id
+        truth = {**truth_gains(dataset, run), **truth_structure(dataset, run)}
+        return factory.factory(condition=condition, speed=speed, dataset=str(folder),
+                               rider="rider01"), truth
+    problem = factory.factory(condition=condition, speed=speed)
+    rng = np.random.default_rng(np.random.SeedSequence(3000 + seed))
+    gains = {**lateral_gains("3.4", condition, speed), "K_Tdelta": 0.0}
+    for _ in range(100):  # as the generator does: a rider whose loop is stable
+        rider, nm, drawn = riderstructure.draw(rng, problem.rider)
+        loop = replace(problem, rider=replace(rider, structure=()), neuromuscular=nm).loop()
+        if loop.spectral_radius(gains) < settings.max_spectral_radius:
+            break
+    n = int(round(settings.duration / problem.dt))
+    w = pulse_train(draw_pulses(rng, settings.pulses, settings.duration), settings.pulses, n,
+                    problem.dt)
+    sim = loop.simulate(w, gains, remnant=settings.remnant_std * rng.standard_normal(n))
+    sensor = SENSOR_STD["lateral"]
+    targets = {c: sim[c] + sensor[c] / np.sqrt(5.0) * rng.standard_normal(n)
+               for c in ("phi", "delta", "psi", "T_delta")}
+    data = GivenRuns((FitRun(f"seed{seed}", w, targets),), f"simulated rider {seed}", "measured")
+    truth = {**{g: gains[g] for g in problem.rider.free_gains}, **drawn}
+    return problem.with_changes(data=data), truth
+
+
+def realization(case: str, seed: int, starts: int) -> dict:
+    """Generate, analyse and fit one realization."""
+    condition, speed = CASES[case]
+    with tempfile.TemporaryDirectory() as tmp:
+        problem, truth = _generated(condition, speed, seed, tmp)
+        products = problem.data.prepare() if hasattr(problem.data, "dataset") else None
+        cost, _ = problem.build(products)
+        theta = np.array([truth[n] for n in cost.free])
+        analysis = assess(cost, theta, noise="hac", scale=cost.scales(theta))
+        predicted = {n: float(v) for n, v in analysis.std.items()}
+        settings_fit = FitSettings(starts=starts, seed=seed, structure_starts=2)
+        t0 = time.perf_counter()
+        result = fit(problem, settings_fit, products=products)
+        structural = time.perf_counter() - t0
+        gains_only = problem.with_changes(rider=replace(problem.rider, structure=()))
+        t0 = time.perf_counter()
+        plain = fit(gains_only, settings_fit, products=products)
+        plain_seconds = time.perf_counter() - t0
+        if products is not None:
+            shutil.rmtree(products.fir, ignore_errors=True)
+    return {"case": case, "seed": seed, "truth": {n: truth[n] for n in cost.free},
+            "determined": list(analysis.determined), "predicted_std": predicted,
+            "estimate": result.estimates, "interval_95": result.interval_95,
+            "method": result.interval_method, "converged": result.n_converged,
+            "seconds": structural, "gains_only_seconds": plain_seconds,
+            "gains_only_estimate": plain.estimates,
+            "identifiability_at_estimate": result.diagnostics.get("identifiability", {}).get(
+                "determined")}
+
+
+def table(rows: list, out=sys.stdout) -> list:
+    """Print the recovery table; returns the target failures."""
+    failures = []
+    for case in sorted({r["case"] for r in rows}):
+        rs = [r for r in rows if r["case"] == case and r["converged"] > 0]
+        n = len(rs)
+        print(f"\n{case}: {n} realizations with a converged fit "
+              f"(of {sum(r['case'] == case for r in rows)})", file=out)
+        print(f"  {'parameter':<20}{'determined':>11}{'bias':>10}{'spread':>10}"
+              f"{'pred. sd':>10}{'within':>8}{'covered':>9}", file=out)
+        for name in rs[0]["truth"]:
+            truth = np.array([r["truth"][name] for r in rs])
+            est = np.array([r["estimate"][name] for r in rs])
+            lo, hi = np.array([r["interval_95"][name] for r in rs], dtype=float).T
+            covered = int(np.sum((lo <= truth) & (truth <= hi)))
+            det = sum(name in r["determined"] for r in rs)
+            err = est - truth
+            if name.startswith("tau_"):
+                within = int(np.sum(np.abs(err) <= 0.005))
+                scale, unit = 1000.0, "ms"
+            elif name == "omega_c":
+                within = int(np.sum(np.abs(err) <= 0.05 * np.abs(truth)))
+                scale, unit = 1.0, ""
+            else:
+                within, scale, unit = None, 1.0, ""
+            pred = np.median([r["predicted_std"][name] for r in rs])
+            cells = (f"{det:>7}/{n:<3}{scale * err.mean():>9.3g}{unit:<1}"
+                     f"{scale * err.std(ddof=1):>9.3g}{unit:<1}{scale * pred:>9.3g}{unit:<1}"
+                     + (f"{within:>5}/{n:<2}" if within is not None else " " * 8)
+                     + f"{covered:>6}/{n}")
+            print(f"  {name:<20}{cells}", file=out)
+            if name.startswith("tau_") and det >= 0.5 * n:
+                if within < 0.9 * n:
+                    failures.append(f"{case} {name}: within 5 ms in {within}/{n}")
+                if not 0.9 * n <= covered <= 0.98 * n:
+                    failures.append(f"{case} {name}: covered {covered}/{n}")
+            if name == "omega_c" and within < 0.9 * n:
+                failures.append(f"{case} omega_c: within 5 % in {within}/{n}")
+    ratio = np.median([r["seconds"] / r["gains_only_seconds"] for r in rows])
+    print(f"\nstructural fit / gains-only fit, same data and run: median {ratio:.2f} "
+          "(target <= 10)", file=out)
+    if ratio > 10:
+        failures.append(f"structural fit costs {ratio:.1f} gains-only fits")
+    return failures
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--realizations", type=int, default=30)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--starts", type=int, default=8)
+    ap.add_argument("--out", default="results/structure")
+    args = ap.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "rows.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    done = {(r["case"], r["seed"]) for r in rows}
+    todo = [(c, s) for s in range(args.realizations) for c in args.cases.split(",")
+            if (c, s) not in done]
+    print(f"{len(done)} realizations stored, {len(todo)} to do on {args.workers} workers; "
+          f"load average {os.getloadavg()[0]:.2f}", flush=True)
+    t0 = time.perf_counter()
+    work = importlib.import_module(Path(__file__).stem).realization
+    with ProcessPool(args.workers) as pool, open(path, "a") as fh:
+        inflight = {}
+        while todo or inflight:
+            while todo and len(inflight) < args.workers:
+                c, s = todo.pop(0)
+                inflight[pool.submit(work, c, s, args.starts)] = (c, s)
+            finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for future in finished:
+                case, seed = inflight.pop(future)
+                try:
+                    row = future.result()
+                except Exception as exc:  # a failed realization is reported, the rest go on
+                    print(f"  {case} seed {seed} failed: {type(exc).__name__}: {exc}")
+                    continue
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+                rows.append(row)
+                print(f"  {case} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
+                      flush=True)
+    mine = [r for r in rows if r["case"] in args.cases.split(",")]
+    failures = table(mine)
+    text_out = out / "table.txt"
+    with open(text_out, "w") as fh:
+        table(mine, fh)
+    print("targets met" if not failures else "targets missed:\n  " + "\n  ".join(failures))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
