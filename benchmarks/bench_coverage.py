@@ -32,7 +32,6 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
-from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +40,13 @@ from bikeopt.runtime import single_blas_thread
 
 single_blas_thread()
 
+from realizations import run_realizations  # noqa: E402
+
 from bikeopt.data import synthetic  # noqa: E402
 from bikeopt.data.loader import load_dataset  # noqa: E402
 from bikeopt.data.truth import truth_gains  # noqa: E402
 from bikeopt.estimation import ESTIMATORS, FitSettings, NonparametricOutputs, fit  # noqa: E402
 from bikeopt.model.riders import model as rider_model  # noqa: E402
-from bikeopt.parallel import ProcessPool  # noqa: E402
 from bikeopt.thesis.conditions import lateral_problem, steering_problem  # noqa: E402
 
 CASES = {"vdrop-2.8": ("vdrop", 2.8), "vdrop-5.7": ("vdrop", 5.7),
@@ -191,30 +191,10 @@ def main() -> int:
             if (c, s) not in done]
     print(f"{len(done)} realizations stored, {len(todo)} to do on {args.workers} workers; "
           f"load average {os.getloadavg()[0]:.2f}", flush=True)
-    t0 = time.perf_counter()
     # The pool hides the parent's __main__ from its workers: they import this file by name.
     work = importlib.import_module(Path(__file__).stem).realization
-    with ProcessPool(args.workers) as pool, open(path, "a") as fh:
-        inflight = {}
-        while todo or inflight:
-            while todo and len(inflight) < args.workers:
-                c, s = todo.pop(0)
-                inflight[pool.submit(work, c, s, args.difficulty, args.bounds,
-                                     args.starts)] = (c, s)
-            finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            for future in finished:
-                case, seed = inflight.pop(future)
-                try:
-                    new = future.result()
-                except Exception as exc:  # a failed realization is reported, the rest go on
-                    print(f"  {case} seed {seed} failed: {type(exc).__name__}: {exc}")
-                    continue
-                for r in new:
-                    fh.write(json.dumps(r) + "\n")
-                fh.flush()
-                rows += new
-                print(f"  {case} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
-                      flush=True)
+    rows += run_realizations(work, todo, args.workers, path,
+                             (args.difficulty, args.bounds, args.starts))
     mine = [r for r in rows if r["case"] in args.cases.split(",")]
     failures = table(mine)
     summary(mine)

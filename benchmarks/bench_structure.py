@@ -36,7 +36,6 @@ import shutil
 import sys
 import tempfile
 import time
-from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import replace
 from pathlib import Path
 
@@ -46,6 +45,8 @@ from bikeopt.runtime import single_blas_thread
 
 single_blas_thread()
 
+from realizations import run_realizations  # noqa: E402
+
 from bikeopt.data import riderstructure, synthetic  # noqa: E402
 from bikeopt.data.loader import load_dataset  # noqa: E402
 from bikeopt.data.pulses import draw_pulses, pulse_train  # noqa: E402
@@ -54,7 +55,6 @@ from bikeopt.data.truth import truth_gains, truth_structure  # noqa: E402
 from bikeopt.estimation import FitRun, FitSettings, GivenRuns, fit  # noqa: E402
 from bikeopt.estimation.assess import assess  # noqa: E402
 from bikeopt.estimation.problemfile import load_problem_file  # noqa: E402
-from bikeopt.parallel import ProcessPool  # noqa: E402
 from bikeopt.thesis.published import lateral_gains  # noqa: E402
 
 CASES = {"vdrop-2.8": ("haptics-on", 2.8), "vdrop-5.7": ("haptics-on", 5.7),
@@ -97,7 +97,7 @@ def _generated(condition, speed, seed, tmp):
     return problem.with_changes(data=data), truth
 
 
-def realization(case: str, seed: int, starts: int) -> dict:
+def realization(case: str, seed: int, starts: int) -> list:
     """Generate, analyse and fit one realization."""
     condition, speed = CASES[case]
     with tempfile.TemporaryDirectory() as tmp:
@@ -117,14 +117,14 @@ def realization(case: str, seed: int, starts: int) -> dict:
         plain_seconds = time.perf_counter() - t0
         if products is not None:
             shutil.rmtree(products.fir, ignore_errors=True)
-    return {"case": case, "seed": seed, "truth": {n: truth[n] for n in cost.free},
+    return [{"case": case, "seed": seed, "truth": {n: truth[n] for n in cost.free},
             "determined": list(analysis.determined), "predicted_std": predicted,
             "estimate": result.estimates, "interval_95": result.interval_95,
             "method": result.interval_method, "converged": result.n_converged,
             "seconds": structural, "gains_only_seconds": plain_seconds,
             "gains_only_estimate": plain.estimates,
             "identifiability_at_estimate": result.diagnostics.get("identifiability", {}).get(
-                "determined")}
+                "determined")}]
 
 
 def table(rows: list, out=sys.stdout) -> list:
@@ -190,27 +190,9 @@ def main() -> int:
             if (c, s) not in done]
     print(f"{len(done)} realizations stored, {len(todo)} to do on {args.workers} workers; "
           f"load average {os.getloadavg()[0]:.2f}", flush=True)
-    t0 = time.perf_counter()
+    # The pool hides the parent's __main__ from its workers: they import this file by name.
     work = importlib.import_module(Path(__file__).stem).realization
-    with ProcessPool(args.workers) as pool, open(path, "a") as fh:
-        inflight = {}
-        while todo or inflight:
-            while todo and len(inflight) < args.workers:
-                c, s = todo.pop(0)
-                inflight[pool.submit(work, c, s, args.starts)] = (c, s)
-            finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            for future in finished:
-                case, seed = inflight.pop(future)
-                try:
-                    row = future.result()
-                except Exception as exc:  # a failed realization is reported, the rest go on
-                    print(f"  {case} seed {seed} failed: {type(exc).__name__}: {exc}")
-                    continue
-                fh.write(json.dumps(row) + "\n")
-                fh.flush()
-                rows.append(row)
-                print(f"  {case} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
-                      flush=True)
+    rows += run_realizations(work, todo, args.workers, path, (args.starts,))
     mine = [r for r in rows if r["case"] in args.cases.split(",")]
     failures = table(mine)
     text_out = out / "table.txt"

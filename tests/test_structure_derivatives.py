@@ -50,7 +50,7 @@ def _cost_and_loop(kind, theta, want):
     n_gains = len(gains)
     delays = dict(THESIS_DELAYS) if kind != "cocontraction" else {
         c: THESIS_DELAYS[c] for c in ("phidot", "deltadot", "phi", "delta", "T_delta")}
-    for (name, channels), value in zip(groups.items(), theta[n_gains:n_gains + 3], strict=True):
+    for channels, value in zip(groups.values(), theta[n_gains:n_gains + 3], strict=True):
         delays.update({c: value for c in channels})
     rider = make(DelaySet.from_dict(delays, tuple(delays)))
     windows = {c: 0.3 for chans in groups.values() for c in chans}

@@ -56,9 +56,9 @@ def _data(seconds=40.0, seed=3, condition="haptics-on"):
     run = FitRun("noise-free", w, {c: sim[c] for c in ("phi", "delta", "psi", "T_delta")})
     problem = base.with_changes(data=GivenRuns((run,), "noise-free pulls", "measured"),
                                 rider=base.rider.with_free_delays().with_free_neuromuscular())
-    truth = {**{g: gains[g] for g in base.rider.free_gains}, "tau_vestibular": 0.0617, "tau_proprioceptive": 0.0312,
-             "tau_golgi": 0.0288, "tau_visual": 0.2286, "omega_c": TRUE_NM.omega_c,
-             "zeta": TRUE_NM.zeta}
+    truth = {**{g: gains[g] for g in base.rider.free_gains}, "tau_vestibular": 0.0617,
+             "tau_proprioceptive": 0.0312, "tau_golgi": 0.0288, "tau_visual": 0.2286,
+             "omega_c": TRUE_NM.omega_c, "zeta": TRUE_NM.zeta}
     return problem, truth
 
 

@@ -218,7 +218,7 @@ def expected_cost(cost: GrayBoxCost, theta) -> GrayBoxCost:
     runs = [FitRun(r.run_id, r.w, {t.channel: out[:, names.index(t.channel)].copy()
                                    for t in terms})
             for r, out in zip(cost.runs, outs, strict=True)]
-    return GrayBoxCost(cost.loop, runs, terms, cost.free)
+    return cost.with_runs(runs, terms)
 
 
 @dataclass(frozen=True, eq=False)

@@ -105,6 +105,21 @@ class GrayBoxCost:
         K[self._idx] = theta
         return K
 
+    def with_runs(self, runs, terms=None) -> GrayBoxCost:
+        """The same cost on other runs (and terms).
+
+        Parameters
+        ----------
+        runs : sequence of FitRun
+        terms : sequence of CostTerm, optional
+            Default this cost's.
+
+        Returns
+        -------
+        GrayBoxCost
+        """
+        return GrayBoxCost(self.loop, runs, self.terms if terms is None else terms, self.free)
+
     def bounds_of(self, name: str) -> tuple[float, float]:
         """Bounds of a free parameter (here a gain), in its unit.
 

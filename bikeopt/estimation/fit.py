@@ -246,7 +246,7 @@ def measured_meat(problem: IdentificationProblem, cost: GrayBoxCost, products):
     for run, mine in zip(runs, cost.runs, strict=True):
         if run.w.size != mine.w.size:
             return None
-    return GrayBoxCost(cost.loop, runs, cost.terms, cost.free)
+    return cost.with_runs(runs)
 
 
 def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, progress=None,

@@ -99,7 +99,13 @@ class _Profile:
         self.f, self.theta, self.i = objective, theta_hat, index
         self.others = np.flatnonzero(np.arange(theta_hat.size) != index)
         self.lo, self.hi = lower[self.others], upper[self.others]
-        self.options = {**INNER_OPTIONS, **(options or {})}
+        self.options = {**getattr(objective, "ipopt_defaults", {}), **INNER_OPTIONS,
+                        **(options or {})}
+        scale = getattr(objective, "variable_scale", None)
+        # A structural cost's variables differ by orders of magnitude (seconds, N m/rad):
+        # IPOPT sees them scaled, as in the fit (bikeopt.estimation.multistart.run_start).
+        self.scale = (np.ones(self.others.size) if scale is None
+                      else np.asarray(scale, dtype=float)[self.others])
         self.points, self.failures, self.errors, self.cache = [], [], [], {}
 
     def _full(self, v, x):
@@ -124,13 +130,17 @@ class _Profile:
         if k.size == 0:
             val = float(self._guarded(self.f.value, v, ())(x0))
             return val, x0, bool(np.isfinite(val)), "; ".join(self.errors) or "non-finite cost"
+        sc = self.scale
         value = self._guarded(self.f.value, v, ())
         grad = self._guarded(lambda th: np.asarray(self.f.gradient(th), dtype=float)[k], v,
                              (k.size,))
         hess = self._guarded(lambda th: np.asarray(self.f.hessian(th), dtype=float)[
             np.ix_(k, k)], v, (k.size, k.size))
-        obj = Objective(k.size, value, grad, hess, name="profile_cost")
-        x, st = solve(obj, np.clip(x0, self.lo, self.hi), self.lo, self.hi, self.options)
+        obj = Objective(k.size, lambda u: value(u * sc), lambda u: grad(u * sc) * sc,
+                        lambda u: hess(u * sc) * np.outer(sc, sc), name="profile_cost")
+        u, st = solve(obj, np.clip(x0, self.lo, self.hi) / sc, self.lo / sc, self.hi / sc,
+                      self.options)
+        x = u * sc
         ok = st["success"] and np.isfinite(st["f"])
         msg = st["return_status"] + "".join(f" ({e})" for e in dict.fromkeys(self.errors))
         return st["f"], x, ok, msg
@@ -330,3 +340,47 @@ def profile_intervals(objective, theta_hat, lower, upper, cov, indices=None, **k
     if "hessian" not in kwargs or kwargs["hessian"] is None:
         kwargs["hessian"] = objective.hessian(theta)
     return tuple(profile_interval(objective, theta, lo, hi, i, C, **kwargs) for i in idx)
+
+
+def profile_values(objective, theta_hat, lower, upper, index: int, values,
+                   ipopt_options=None) -> tuple[np.ndarray, np.ndarray]:
+    """``p(v)`` at given values of one parameter, the others re-optimised.
+
+    The values are swept outward from the estimate on each side, each solve warm-started at
+    the previous point's minimiser (a profile likelihood's curve, for plots).
+
+    Parameters
+    ----------
+    objective : object
+        ``value``, ``gradient`` and ``hessian`` of the full parameter vector.
+    theta_hat : array_like, shape (p,)
+        The estimate.
+    lower, upper : array_like, shape (p,)
+        Bounds of every parameter.
+    index : int
+        The profiled parameter.
+    values : array_like, shape (k,)
+        Where to evaluate, within its bounds.
+    ipopt_options : dict, optional
+
+    Returns
+    -------
+    values : ndarray, shape (k,)
+        Sorted.
+    costs : ndarray, shape (k,)
+        ``p(v)``; NaN where the inner solve failed twice.
+    """
+    theta, lo, hi = (np.asarray(a, dtype=float) for a in (theta_hat, lower, upper))
+    values = np.sort(np.asarray(values, dtype=float))
+    prof = _Profile(objective, theta, lo, hi, int(index), ipopt_options)
+    costs = np.full(values.size, np.nan)
+    centre = theta[int(index)]
+    for mask, outward in ((values >= centre, 1), (values < centre, -1)):
+        order = np.flatnonzero(mask)[::outward]
+        x = theta[prof.others]
+        for j in order:
+            try:
+                costs[j], x = prof(float(values[j]), x)
+            except _InnerFailure:
+                x = theta[prof.others]
+    return values, costs

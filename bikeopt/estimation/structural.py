@@ -107,7 +107,9 @@ class StructuralCost(GrayBoxCost):
             rider = self.rider.with_delays(DelaySet.from_dict(delays, self.rider.channels))
             loop = ClosedLoop(self.plant, self.speed, rider,
                               neuromuscular=NeuromuscularParameters(**nm, source="fitted"),
-                              dt=self.dt, windows=self.windows, state_inputs=self.state_inputs)
+                              dt=self.dt, windows=self.windows, state_inputs=self.state_inputs,
+                              delay_groups=[p.channels for p in self.structure
+                                            if p.kind == "delay"])
             runs = getattr(self, "runs", None)
             if len(self._loops) >= 4:
                 self._loops.pop(next(iter(self._loops)))
@@ -117,6 +119,22 @@ class StructuralCost(GrayBoxCost):
             inputs = [loop.inputs(r.w) for r in self.runs]
             self._loops[key] = (loop, inputs)
         return loop, inputs
+
+    def with_runs(self, runs, terms=None) -> StructuralCost:
+        """The same cost on other runs (and terms).
+
+        Parameters
+        ----------
+        runs : sequence of FitRun
+        terms : sequence of CostTerm, optional
+            Default this cost's.
+
+        Returns
+        -------
+        StructuralCost
+        """
+        return StructuralCost(self.plant, self.speed, self.rider, self.base_neuromuscular,
+                              self.dt, runs, self.terms if terms is None else terms)
 
     # -- the parameter vector -------------------------------------------------------------------
     def full_gains(self, theta) -> np.ndarray:
@@ -157,10 +175,8 @@ class StructuralCost(GrayBoxCost):
         -------
         tuple of (float, float)
         """
-        for p in self.structure:
-            if p.name == name:
-                return p.lower, p.upper
-        return super().bounds_of(name)
+        p = self._structural(name)
+        return (p.lower, p.upper) if p else super().bounds_of(name)
 
     def start_box_of(self, name: str) -> tuple[float, float]:
         """The start box of a gain or a structural parameter.
@@ -173,10 +189,11 @@ class StructuralCost(GrayBoxCost):
         -------
         tuple of (float, float)
         """
-        for p in self.structure:
-            if p.name == name:
-                return p.start_low, p.start_high
-        return super().start_box_of(name)
+        p = self._structural(name)
+        return (p.start_low, p.start_high) if p else super().start_box_of(name)
+
+    def _structural(self, name: str):
+        return next((p for p in self.structure if p.name == name), None)
 
     def is_stable(self, theta) -> bool:
         """Whether the loop at ``theta`` (gains and structure) is stable.

@@ -129,14 +129,12 @@ class DelaySet:
         BikeoptInputError
             If a delay is not a whole number of steps (to 1e-9 relative).
         """
-        out = []
-        for name, d in zip(self.channels, self.seconds, strict=True):
-            n = round(d / dt)
-            if abs(n * dt - d) > 1e-9 * max(1.0, d):
+        whole, frac = self.split(dt)
+        for name, d, f in zip(self.channels, self.seconds, frac, strict=True):
+            if f > 0:
                 raise BikeoptInputError(f"delay of {name}", d,
                                         f"a whole number of time steps of {dt} s")
-            out.append(int(n))
-        return tuple(out)
+        return whole
 
     def split(self, dt: float) -> tuple[tuple[int, ...], tuple[float, ...]]:
         """Delays as whole steps plus a fraction of a step: ``d = (m + f) dt``, ``0 <= f < 1``.

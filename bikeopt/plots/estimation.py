@@ -142,3 +142,38 @@ def vaf_boxplot(results, channels=("delta", "phi")):
         ax.set_ylabel(f"VAF {c} [%]")
         ax.grid(alpha=0.3)
     return fig
+
+
+def delay_profiles(curves, title=""):
+    """Profile likelihoods of delays: the deviance against each delay, with its 95 % level.
+
+    Parameters
+    ----------
+    curves : sequence of dict
+        Per delay: ``name``, ``values`` [s], ``deviance`` [-] (``n_eff (p(v) - V_hat) /
+        V_hat``), ``estimate`` [s], optionally ``truth`` [s] and ``interval`` ``(lo, hi)``.
+    title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(3.2 * len(curves), 3.0), constrained_layout=True)
+    axes = fig.subplots(1, len(curves), squeeze=False)[0]
+    for ax, c in zip(axes, curves, strict=True):
+        ms = 1000.0 * np.asarray(c["values"])
+        ax.plot(ms, c["deviance"], ".-", color="C0", label="profile")
+        ax.axhline(3.84, color="C3", ls="--", lw=0.8, label="95 % (chi2, 1 dof)")
+        ax.axvline(1000.0 * c["estimate"], color="C0", lw=0.8, label="estimate")
+        if c.get("truth") is not None:
+            ax.axvline(1000.0 * c["truth"], color="k", ls=":", lw=1.0, label="truth")
+        ax.set_xlabel(f"{c['name']} [ms]")
+        ax.set_ylim(bottom=-0.2, top=max(10.0, min(40.0, np.nanmax(c["deviance"]))))
+        ax.set_title(c.get("label", c["name"]), fontsize=9)
+    axes[0].set_ylabel("deviance n_eff (V - V_hat) / V_hat")
+    axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
