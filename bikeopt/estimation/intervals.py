@@ -38,7 +38,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation import parametric
 from bikeopt.estimation.profile import profile_interval
 from bikeopt.estimation.robust import hac_covariance, normal_critical_value, scores_from_stacked
-from bikeopt.estimation.uncertainty import Uncertainty
+from bikeopt.estimation.uncertainty import Uncertainty, std_of
 
 METHODS = ("parametric", "sandwich", "white", "thesis")
 """Interval methods computed with every fit (the bootstrap is a separate run)."""
@@ -104,13 +104,13 @@ class Intervals:
 
 
 def _correlation(cov: np.ndarray) -> np.ndarray:
-    d = np.sqrt(np.diag(cov))
+    d = std_of(cov)
     with np.errstate(invalid="ignore", divide="ignore"):
         return cov / np.outer(d, d)
 
 
 def _wald(names, theta, cov, z, method, level, details) -> Intervals:
-    std = np.sqrt(np.diag(cov))
+    std = std_of(cov)
     return Intervals(method=method, level=level,
                      lower=dict(zip(names, map(float, theta - z * std), strict=True)),
                      upper=dict(zip(names, map(float, theta + z * std), strict=True)),

@@ -51,7 +51,7 @@ class Uncertainty:
     hessian_condition: float
 
     def _cv(self, cov):
-        cv = np.sqrt(np.diag(cov)) / np.abs(self.theta)
+        cv = std_of(cov) / np.abs(self.theta)
         return dict(zip(self.names, map(float, cv), strict=True))
 
     @property
@@ -67,13 +67,27 @@ class Uncertainty:
     @property
     def std_asymptotic(self) -> dict:
         """Standard deviations of the white-noise covariance."""
-        return dict(zip(self.names, map(float, np.sqrt(np.diag(self.asymptotic_cov))),
-                        strict=True))
+        return dict(zip(self.names, map(float, std_of(self.asymptotic_cov)), strict=True))
 
     @property
     def std_thesis(self) -> dict:
         """Standard deviations of eq. 3.14's covariance."""
-        return dict(zip(self.names, map(float, np.sqrt(np.diag(self.thesis_cov))), strict=True))
+        return dict(zip(self.names, map(float, std_of(self.thesis_cov)), strict=True))
+
+
+def std_of(cov) -> np.ndarray:
+    """Square roots of a covariance's diagonal; NaN where an indefinite Hessian made it negative.
+
+    Parameters
+    ----------
+    cov : ndarray, shape (p, p)
+
+    Returns
+    -------
+    ndarray, shape (p,)
+    """
+    d = np.diag(cov)
+    return np.sqrt(np.where(d >= 0, d, np.nan))
 
 
 def at_bounds(theta, lower, upper, rtol=1e-6, atol=1e-8) -> np.ndarray:
