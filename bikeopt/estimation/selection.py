@@ -195,11 +195,12 @@ class SelectionResult:
 def _data_key(cost) -> tuple:
     """What must agree for a comparison: runs, fitted signals, terms and time step."""
     h = hashlib.sha256()
-    fitted = sorted({t.channel for t in cost.terms if t.kind == "fit" and t.weight > 0})
     for r in cost.runs:
         h.update(r.run_id.encode())
-        for arr in (r.w, *(r.targets[c] for c in fitted)):
-            h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+        for name in ("w", *sorted(r.targets)):
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(r.w if name == "w" else r.targets[name],
+                                          dtype=float).tobytes())
     terms = tuple((t.channel, t.kind, t.weight, t.scale) for t in cost.terms)
     return h.hexdigest(), terms, cost.loop.dt
 
@@ -259,8 +260,8 @@ def select(candidates, settings: SelectionSettings | None = None,
     if len(candidates) < 2:
         raise BikeoptInputError("models", len(candidates), "at least two models to compare")
     results = _fits(candidates, fit_settings)
-    labels = _labels([r.problem for r in results])
     costs = list(costs) if costs is not None else [_cost_of(r) for r in results]
+    labels = _labels([r.problem for r in results])
     keys = [_data_key(c) for c in costs]
     for label, key in zip(labels, keys, strict=True):
         if key != keys[0]:
