@@ -20,7 +20,8 @@ Rows are stored in ``OUT/rows.jsonl`` (rewritten atomically after each realizati
 continues); ``OUT/summary.json`` and ``OUT/summary.txt`` at the end.
 
 Run: python benchmarks/bench_model_selection.py [--realizations 30] [--speed 2.8] [--runs 3]
-     [--starts 4] [--workers 1] [--out results/model_selection/default-2.8]
+     [--duration 60] [--starts 4] [--neff scores|residuals] [--workers 1]
+     [--out results/model_selection/default-2.8]
 """
 
 from __future__ import annotations
@@ -46,11 +47,11 @@ from bikeopt.data import synthetic  # noqa: E402
 from bikeopt.data.resample import resample_run  # noqa: E402
 from bikeopt.data.truth import truth_gains  # noqa: E402
 from bikeopt.estimation import FitRun, FitSettings, GivenRuns, without_effort  # noqa: E402
-from bikeopt.estimation.candidates import LATERAL_MODELS, lateral_rider  # noqa: E402
 from bikeopt.estimation.evidence import evidence_of  # noqa: E402
 from bikeopt.estimation.selection import SelectionSettings, select  # noqa: E402
 from bikeopt.io import atomic_write_text, write_json  # noqa: E402
 from bikeopt.parallel import ProcessPool  # noqa: E402
+from bikeopt.thesis.candidates import LATERAL_MODELS, lateral_rider  # noqa: E402
 from bikeopt.thesis.conditions import LATERAL_COST, lateral_problem  # noqa: E402
 
 RULES = ("either", "ic", "cv")
@@ -58,7 +59,7 @@ TARGET = 0.9
 
 
 def realization(generator: str, seed: int, speed: float, n_runs: int, starts: int,
-                duration: float) -> dict:
+                duration: float, neff: str = "scores") -> dict:
     """Generate ``n_runs`` runs of one rider, fit every model, select; one row."""
     g = LATERAL_MODELS.index(generator)
     runs, truth = [], None
@@ -76,7 +77,7 @@ def realization(generator: str, seed: int, speed: float, n_runs: int, starts: in
                 for m in LATERAL_MODELS]
     t0 = time.perf_counter()
     fits = FitSettings(starts=starts, seed=seed, interval="white", profile=False)
-    result = select(problems, SelectionSettings(seed=seed), fits)
+    result = select(problems, SelectionSettings(seed=seed, neff=neff), fits)
     seconds = time.perf_counter() - t0
     models = {m["label"]: {k: m[k] for k in ("bic", "aic", "delta", "tie_ic", "tie_cv",
                                                "cost", "n_eff", "estimates")}
@@ -96,7 +97,8 @@ def realization(generator: str, seed: int, speed: float, n_runs: int, starts: in
     return {"generator": generator, "seed": seed, "speed": speed, "runs": n_runs,
             "ranking": list(result.ranking), "tie": list(result.tie), "models": models,
             "ratios": result.ratios, "reference": result.reference, "lr": lr,
-            "lr_white": lr_white, "p": own["p"], "seconds": seconds}
+            "lr_white": lr_white, "p": own["p"], "seconds": seconds,
+            "code": result.provenance["versions"]["bikeopt_code"]}
 
 
 def _paired(a, b) -> tuple[float, float]:
@@ -208,6 +210,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--starts", type=int, default=4)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--neff", choices=("scores", "residuals"), default="scores")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     out = Path(args.out or f"results/model_selection/default-{args.speed:g}")
@@ -227,7 +230,7 @@ def main() -> int:
             while todo and len(inflight) < args.workers:
                 g, s = todo.pop(0)
                 inflight[pool.submit(work, g, s, args.speed, args.runs, args.starts,
-                                     args.duration)] = (g, s)
+                                     args.duration, args.neff)] = (g, s)
             finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
             for future in finished:
                 g, s = inflight.pop(future)

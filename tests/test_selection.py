@@ -20,11 +20,11 @@ from bikeopt.data.resample import resample_run
 from bikeopt.data.truth import truth_gains
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation import FitRun, FitSettings, GivenRuns, fit, without_effort
-from bikeopt.estimation.candidates import START_BOXES, lateral_rider, with_model
 from bikeopt.estimation.crossval import run_folds
 from bikeopt.estimation.evidence import effective_samples, evidence_of, inflation
 from bikeopt.estimation.result import FitResult
 from bikeopt.estimation.selection import SelectionSettings, select
+from bikeopt.thesis.candidates import START_BOXES, lateral_rider, with_model
 from bikeopt.thesis.conditions import LATERAL_COST, lateral_problem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -219,7 +219,7 @@ import numpy as np
 from bikeopt.data import synthetic
 from bikeopt.data.resample import resample_run
 from bikeopt.estimation import FitRun, FitSettings, GivenRuns, without_effort
-from bikeopt.estimation.candidates import lateral_rider
+from bikeopt.thesis.candidates import lateral_rider
 from bikeopt.thesis.conditions import LATERAL_COST, lateral_problem
 
 SETTINGS = FitSettings(starts=2, seed=0, interval="white", profile=False)

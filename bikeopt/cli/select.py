@@ -2,7 +2,7 @@
 
 Each problem file gives one candidate (its first grid point after ``--speed``, ``--condition``,
 ``--rider``); with one file and ``--models``, the candidates are those lateral models fitted to
-that file's data (:func:`bikeopt.estimation.candidates.with_model`). Every candidate is fitted,
+that file's data (:func:`bikeopt.thesis.candidates.with_model`). Every candidate is fitted,
 then ranked by an information criterion with the effective number of samples and by
 cross-validation over runs (docs/model_selection.md); the table gives the evidence and says
 which models tie.
@@ -18,7 +18,6 @@ from pathlib import Path
 from bikeopt.cli.common import distinct_names, non_negative_int, positive_int
 from bikeopt.cli.outputs import add_force, file_output, policy
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation.candidates import LATERAL_MODELS, with_model
 from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.problem import ESTIMATORS
 from bikeopt.estimation.problemfile import load_problem_file
@@ -29,6 +28,7 @@ from bikeopt.estimation.selection import (
     SelectionSettings,
     select,
 )
+from bikeopt.thesis.candidates import LATERAL_MODELS, with_model
 
 GRID_OPTIONS = (("speed", float), ("condition", str), ("rider", str))
 """Grid keywords with an option (applied to every file whose ``problem()`` takes them)."""

@@ -352,7 +352,10 @@ def _rank(rows, cvs, labels, settings, results, costs, ref, ratios, folds) -> Se
                           f"{settings.tie_rule} rule")
     else:
         statements.append("tie: " + ", ".join(tie) + " (the data cannot tell them apart)")
-    if cvs[best] is not None:
+    if cvs[best] is None:
+        statements.append("no cross-validation: " + ("switched off" if settings.folds == 0
+                                                     else "the data have one run"))
+    else:
         cv_best = labels[int(np.nanargmin([cv.mean for cv in cvs]))]
         if cv_best != labels[best]:
             statements.append(f"note: cross-validation ranks {cv_best} first")

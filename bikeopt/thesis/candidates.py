@@ -33,8 +33,7 @@ gains stabilise the loop; tests/test_selection.py checks that the two agree)."""
 
 
 def lateral_rider(kind: str, condition: str):
-    """A lateral rider model as a model condition has it, with a start box that has stable
-    starts.
+    """A lateral rider model as a model condition has it, with a start box of stable starts.
 
     Parameters
     ----------
