@@ -183,6 +183,21 @@ def test_models_fitted_to_other_runs_are_refused():
         select([back, a])
 
 
+def test_cli_refuses_fit_results_whose_runs_are_gone(tmp_path, capsys):
+    from bikeopt.cli.main import main
+
+    data, _ = generated_runs("vdrop", 400, runs=2, seconds=15.0)
+    a = fit(problem_of("vdrop", data), FAST)
+    a.save(tmp_path / "a.json")
+    a.save(tmp_path / "b.json")
+    assert main(["select", str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 2
+    err = capsys.readouterr().err
+    assert "bikeopt select: error: data = 'vdrop/haptics-on/2.8'" in err and "runs in memory" in err
+    assert main(["select", str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--speed",
+                 "2.8"]) == 2
+    assert "--speed = 2.8; expected problem files only" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("changes,match", [
     ({"criterion": "dic"}, "criterion = 'dic'"), ({"tie_rule": "any"}, "tie rule = 'any'"),
     ({"folds": 1}, "folds = 1"), ({"tie_threshold": -1.0}, "tie threshold = -1"),

@@ -1,7 +1,8 @@
 """``bikeopt select PROBLEM.py [PROBLEM.py ...]``: rank rider models fitted to the same runs.
 
 Each problem file gives one candidate (its first grid point after ``--speed``, ``--condition``,
-``--rider``); with one file and ``--models``, the candidates are those lateral models fitted to
+``--rider``); a fit result (``FIT.json`` written by ``bikeopt run``) is a candidate already
+fitted. With one file and ``--models``, the candidates are those lateral models fitted to
 that file's data (:func:`bikeopt.thesis.candidates.with_model`). Every candidate is fitted,
 then ranked by an information criterion with the effective number of samples and by
 cross-validation over runs (docs/model_selection.md); the table gives the evidence and says
@@ -21,6 +22,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.problem import ESTIMATORS
 from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.estimation.result import FitResult
 from bikeopt.estimation.selection import (
     CRITERIA,
     NEFF_METHODS,
@@ -48,7 +50,8 @@ def register(sub) -> None:
                        "by AIC/AICc/BIC with the effective number of samples and by held-out "
                        "output error over runs; models the evidence cannot tell apart are a tie "
                        "(docs/model_selection.md).")
-    p.add_argument("problem", metavar="PROBLEM.py", nargs="+")
+    p.add_argument("problem", metavar="PROBLEM.py", nargs="+", help="problem files, or fit "
+                   "results (FIT.json, as 'bikeopt run' writes them) of the same data")
     p.add_argument("--models", type=distinct_names, metavar="M1,M2",
                    help="with one problem file: fit these lateral models to its data (of "
                    + ", ".join(LATERAL_MODELS) + ")")
@@ -90,7 +93,7 @@ def candidates(args) -> tuple[list, object]:
 
     Returns
     -------
-    problems : list of IdentificationProblem
+    problems : list of IdentificationProblem or FitResult
     settings : FitSettings
     """
     if args.models and len(args.problem) != 1:
@@ -104,14 +107,27 @@ def candidates(args) -> tuple[list, object]:
         raise BikeoptInputError("--models", bad[0], f"one of {LATERAL_MODELS}")
     if args.models and len(args.models) < 2:
         raise BikeoptInputError("--models", args.models[0], "two or more models to compare")
-    files = [load_problem_file(p) for p in args.problem]
+    fitted = {i: FitResult.load(p) for i, p in enumerate(args.problem)
+              if Path(p).suffix.lower() == ".json"}
+    files = {i: load_problem_file(p) for i, p in enumerate(args.problem) if i not in fitted}
+    narrowing = {k: getattr(args, k) for k in ("speed", "condition", "rider", "estimator",
+                                               "fir") if getattr(args, k) is not None}
+    if fitted and narrowing:
+        key = next(iter(narrowing))
+        raise BikeoptInputError(f"--{key}", narrowing[key], "problem files only (a fit result "
+                                "is compared as it was fitted)")
     for key, _ in GRID_OPTIONS:
         value = getattr(args, key)
-        if value is not None and not any(key in f.keywords for f in files):
+        if value is not None and not any(key in f.keywords for f in files.values()):
+            first = next(iter(files.values()))
             raise BikeoptInputError(f"--{key}", value, "an option of the problem files' grids "
-                                    f"(problem() takes {list(files[0].keywords)})")
-    problems = []
-    for f in files:
+                                    f"(problem() takes {list(first.keywords)})")
+    items = []
+    for i in range(len(args.problem)):
+        if i in fitted:
+            items.append(fitted[i])
+            continue
+        f = files[i]
         overrides = {k: getattr(args, k) for k, _ in GRID_OPTIONS
                      if getattr(args, k) is not None and k in f.keywords}
         problem = f.make(f.points(**overrides)[0])
@@ -120,13 +136,15 @@ def candidates(args) -> tuple[list, object]:
         if args.fir and isinstance(problem.data, Experiment):
             problem = problem.with_changes(data=replace(problem.data,
                                                         fir=str(Path(args.fir).resolve())))
-        problems.append(problem)
+        items.append(problem)
     if args.models:
-        problems = [with_model(problems[0], m) for m in args.models]
-    settings = files[0].settings.with_changes(seed=args.seed)
+        base = items[0].problem if isinstance(items[0], FitResult) else items[0]
+        items = [with_model(base, m) for m in args.models]
+    settings = (files[min(files)].settings if files else fitted[min(fitted)].settings)
+    settings = settings.with_changes(seed=args.seed)
     if args.starts:
         settings = settings.with_changes(starts=args.starts)
-    return problems, settings
+    return items, settings
 
 
 def run(args) -> int:
