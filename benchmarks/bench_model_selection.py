@@ -20,7 +20,7 @@ Rows are stored in ``OUT/rows.jsonl`` (rewritten atomically after each realizati
 continues); ``OUT/summary.json`` and ``OUT/summary.txt`` at the end.
 
 Run: python benchmarks/bench_model_selection.py [--realizations 30] [--speed 2.8] [--runs 3]
-     [--duration 60] [--starts 4] [--neff scores|residuals] [--workers 1]
+     [--duration 60] [--starts 4] [--neff scores|residuals] [--remnant-std 0.3] [--workers 1]
      [--out results/model_selection/default-2.8]
 """
 
@@ -59,13 +59,15 @@ TARGET = 0.9
 
 
 def realization(generator: str, seed: int, speed: float, n_runs: int, starts: int,
-                duration: float, neff: str = "scores") -> dict:
+                duration: float, neff: str = "scores", remnant: float | None = None) -> dict:
     """Generate ``n_runs`` runs of one rider, fit every model, select; one row."""
     g = LATERAL_MODELS.index(generator)
     runs, truth = [], None
     for j in range(n_runs):
+        noise = {} if remnant is None else {"remnant_std": remnant}
         settings = synthetic.single_run_settings(generator, speed, duration=duration,
-                                                 seed=100_000 * (g + 1) + 10 * seed + j)
+                                                 seed=100_000 * (g + 1) + 10 * seed + j,
+                                                 **noise)
         data = synthetic.realize(settings)
         truth = truth_gains(data, data.runs[0].run_id)
         run = resample_run(data.runs[0], 200.0)
@@ -211,6 +213,8 @@ def main() -> int:
     ap.add_argument("--starts", type=int, default=4)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--neff", choices=("scores", "residuals"), default="scores")
+    ap.add_argument("--remnant-std", type=float, default=None,
+                    help="remnant [N m] instead of the default 0.3 (a probe of harder data)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     out = Path(args.out or f"results/model_selection/default-{args.speed:g}")
@@ -230,7 +234,8 @@ def main() -> int:
             while todo and len(inflight) < args.workers:
                 g, s = todo.pop(0)
                 inflight[pool.submit(work, g, s, args.speed, args.runs, args.starts,
-                                     args.duration, args.neff)] = (g, s)
+                                     args.duration, args.neff,
+                                     args.remnant_std)] = (g, s)
             finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
             for future in finished:
                 g, s = inflight.pop(future)
