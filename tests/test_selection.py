@@ -64,8 +64,8 @@ def ar1(phi: float, n: int, seed: int) -> np.ndarray:
 @pytest.mark.parametrize("phi", [0.0, 0.5, 0.8])
 def test_effective_samples_of_an_ar1_match_the_analytic_value(phi):
     # Bartlett: for an AR(1) the variance of the mean is that of N (1 - phi) / (1 + phi)
-    # independent samples. A kernel estimate with an automatic bandwidth is biased low at
-    # strong correlation, so the tolerance grows with phi (measured: within 4 % here).
+    # independent samples. A kernel estimate is biased at strong correlation, so the tolerance
+    # grows with phi (measured with the plateau bandwidth: within 1.2 % here).
     n = 40_000
     analytic = n * (1.0 - phi) / (1.0 + phi)
     estimates = [effective_samples(ar1(phi, n, seed)) for seed in range(4)]
@@ -76,19 +76,23 @@ def test_negatively_correlated_residuals_count_as_at_most_their_number():
     assert effective_samples(ar1(-0.5, 5000, 1)) == 5000
 
 
-def test_effective_samples_against_a_monte_carlo_of_the_mean():
-    # Independent of the formula: the spread of the sample mean over realizations of an
-    # AR(2) gives n_eff = sigma^2 / var(mean).
-    n, reps = 4000, 400
+def test_effective_samples_of_an_ar2_against_analytic_and_monte_carlo_values():
+    # An oscillating AR(2) (complex roots, like a lightly damped loop mode). Analytic:
+    # n_eff = N gamma_0 (1 - a1 - a2)^2 / sigma^2; a Monte Carlo of the spread of the mean
+    # confirms it independently. The plateau bandwidth errs low (measured -9 %): the
+    # conservative side, fewer effective samples.
+    n, reps, a1, a2 = 4000, 400, 1.2, -0.5
+    gamma0 = (1 - a2) / ((1 + a2) * ((1 - a2) ** 2 - a1**2))
+    analytic = n * gamma0 * (1 - a1 - a2) ** 2
     rng = np.random.default_rng(np.random.SeedSequence(7))
     e = rng.standard_normal((reps, n + 200))
     x = np.zeros_like(e)
     for t in range(2, e.shape[1]):
-        x[:, t] = 1.2 * x[:, t - 1] - 0.5 * x[:, t - 2] + e[:, t]
+        x[:, t] = a1 * x[:, t - 1] + a2 * x[:, t - 2] + e[:, t]
     x = x[:, 200:]
-    mc = x.var() / x.mean(axis=1).var()
+    assert x.var() / x.mean(axis=1).var() == pytest.approx(analytic, rel=0.15)
     est = np.mean([effective_samples(row) for row in x[:20]])
-    assert est == pytest.approx(mc, rel=0.15)
+    assert 0.85 * analytic < est <= 1.02 * analytic
 
 
 def test_white_residuals_have_no_information_inflation():
@@ -201,7 +205,8 @@ def test_cli_refuses_fit_results_whose_runs_are_gone(tmp_path, capsys):
 @pytest.mark.parametrize("changes,match", [
     ({"criterion": "dic"}, "criterion = 'dic'"), ({"tie_rule": "any"}, "tie rule = 'any'"),
     ({"folds": 1}, "folds = 1"), ({"tie_threshold": -1.0}, "tie threshold = -1"),
-    ({"neff": "white"}, "neff = 'white'"), ({"tie_rule": "cv", "folds": 0}, "cross-valid")])
+    ({"neff": "white"}, "neff = 'white'"), ({"bandwidth": "auto"}, "bandwidth = 'auto'"),
+    ({"tie_rule": "cv", "folds": 0}, "cross-valid")])
 def test_bad_selection_settings_are_named(changes, match):
     with pytest.raises(BikeoptInputError, match=match):
         SelectionSettings(**changes)

@@ -10,7 +10,8 @@ residuals ``e_t`` (``N`` samples) the *effective number of samples* is
 (Bartlett's formula: the sample size for which white residuals would give the same variance
 of their mean; for an AR(1) with coefficient ``phi`` it is ``N (1 - phi) / (1 + phi)``).
 ``Omega`` is the kernel long-run variance of :mod:`bikeopt.estimation.longrun` (quadratic
-spectral kernel, Andrews's automatic bandwidth by default). Residuals are not demeaned: the
+spectral kernel) at the bandwidth of :func:`long_run` (``plateau``: Andrews's automatic
+bandwidth, doubled while the estimate still grows). Residuals are not demeaned: the
 likelihood has them zero-mean, and a bias is misfit. A run's ``n_eff`` is capped at ``N``
 (negatively correlated residuals do not add information about their variance).
 
@@ -28,10 +29,68 @@ from dataclasses import dataclass
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation.longrun import check_kernel, long_run_covariance, select_bandwidth
+from bikeopt.estimation.longrun import (
+    as_runs,
+    check_kernel,
+    long_run_covariance,
+    select_bandwidth,
+)
+
+BANDWIDTHS = ("plateau", "andrews", "newey-west")
+PLATEAU_GAIN = 0.05
+"""``plateau`` stops doubling the bandwidth when the long-run variance grows by less than this."""
+PLATEAU_MAX = 0.25
+"""...nor doubles it beyond this fraction of the longest run."""
 
 
-def effective_samples(e, kernel: str = "qs", bandwidth="andrews") -> float:
+def long_run(scores, kernel: str = "qs", bandwidth="plateau") -> tuple[np.ndarray, float]:
+    """Long-run covariance of scores (or residuals) and the bandwidth used [samples].
+
+    Andrews's AR(1) plug-in bandwidth is fitted to a first-order autocorrelation; closed-loop
+    residuals oscillate and decay with the loop's slowest modes (seconds), and at that
+    bandwidth the estimate still misses much of their long-run variance (Monte Carlo in
+    docs/model_selection.md: half of it). ``plateau`` starts at Andrews's bandwidth (at least
+    1 sample) and doubles it while the mean of ``Omega_jj / gamma0_jj`` grows by more than
+    :data:`PLATEAU_GAIN`, up to :data:`PLATEAU_MAX` of the longest run.
+
+    Parameters
+    ----------
+    scores : ndarray, shape (N, p) or (N,), or list of them (one per run)
+    kernel : {"bartlett", "parzen", "qs"}
+    bandwidth : {"plateau", "andrews", "newey-west"} or float
+        A rule or a bandwidth >= 0 [samples].
+
+    Returns
+    -------
+    omega : ndarray, shape (p, p)
+        Per sample (times ``N``: the covariance of the scores' sum).
+    bandwidth : float
+        [samples].
+    """
+    runs = as_runs(scores)
+    if isinstance(bandwidth, str) and bandwidth not in BANDWIDTHS:
+        raise BikeoptInputError("bandwidth", bandwidth, f"one of {BANDWIDTHS} or a number of "
+                                "samples >= 0")
+    if not isinstance(bandwidth, str):
+        return long_run_covariance(runs, kernel, float(bandwidth)), float(bandwidth)
+    if bandwidth != "plateau":
+        s = select_bandwidth(runs, kernel, bandwidth)
+        return long_run_covariance(runs, kernel, s), s
+    gamma0 = np.diag(long_run_covariance(runs, kernel, 0.0))
+    keep = gamma0 > 0
+    top = PLATEAU_MAX * max(g.shape[0] for g in runs)
+    s = max(1.0, select_bandwidth(runs, kernel, "andrews"))
+    omega = long_run_covariance(runs, kernel, s)
+    while 2.0 * s <= top:
+        wider = long_run_covariance(runs, kernel, 2.0 * s)
+        now, then = (float(np.mean(np.diag(o)[keep] / gamma0[keep])) for o in (omega, wider))
+        if not then > (1.0 + PLATEAU_GAIN) * now:
+            break
+        omega, s = wider, 2.0 * s
+    return omega, s
+
+
+def effective_samples(e, kernel: str = "qs", bandwidth="plateau") -> float:
     """``n_eff = N gamma_0 / Omega`` of one run's residuals, at most ``N``.
 
     Parameters
@@ -40,8 +99,8 @@ def effective_samples(e, kernel: str = "qs", bandwidth="andrews") -> float:
         Residuals of one run and channel [units of the channel].
     kernel : {"bartlett", "parzen", "qs"}
         Kernel of the long-run variance.
-    bandwidth : {"andrews", "newey-west"} or float
-        Automatic rule or a bandwidth >= 0 [samples].
+    bandwidth : {"plateau", "andrews", "newey-west"} or float
+        Rule of :func:`long_run`, or a bandwidth >= 0 [samples].
 
     Returns
     -------
@@ -59,9 +118,7 @@ def effective_samples(e, kernel: str = "qs", bandwidth="andrews") -> float:
     gamma0 = float(np.mean(e * e))
     if gamma0 == 0.0:
         return float(e.size)
-    if isinstance(bandwidth, str):
-        bandwidth = select_bandwidth(e, kernel, bandwidth)
-    omega = float(long_run_covariance(e, kernel, float(bandwidth))[0, 0])
+    omega = float(long_run(e, kernel, bandwidth)[0][0, 0])
     if not omega > 0:
         return float(e.size)
     return float(min(e.size, e.size * gamma0 / omega))
@@ -111,7 +168,7 @@ class ChannelEvidence:
 
 
 def channel_evidence(channel: str, residuals, kernel: str = "qs",
-                     bandwidth="andrews") -> ChannelEvidence:
+                     bandwidth="plateau") -> ChannelEvidence:
     """Pool one channel's residuals over runs (each run's ``n_eff`` on its own).
 
     Parameters
@@ -164,7 +221,7 @@ def fit_residuals(cost, theta) -> dict:
     return out
 
 
-def evidence_of(cost, theta, kernel: str = "qs", bandwidth="andrews") -> tuple:
+def evidence_of(cost, theta, kernel: str = "qs", bandwidth="plateau") -> tuple:
     """:class:`ChannelEvidence` of every fitted channel at ``theta``.
 
     Parameters
@@ -183,7 +240,7 @@ def evidence_of(cost, theta, kernel: str = "qs", bandwidth="andrews") -> tuple:
                  for c, e in fit_residuals(cost, theta).items())
 
 
-def inflation(cost, theta, channels, kernel: str = "qs", bandwidth="andrews"
+def inflation(cost, theta, channels, kernel: str = "qs", bandwidth="plateau"
               ) -> tuple[float, np.ndarray]:
     """``c = tr(H^-1 Omega) / p``: how much the white likelihood overstates the information.
 
@@ -230,9 +287,7 @@ def inflation(cost, theta, channels, kernel: str = "qs", bandwidth="andrews"
             g -= e[:, None] * de / sigma2[t.channel]
             H += de.T @ de / sigma2[t.channel]
         scores.append(g)
-    if isinstance(bandwidth, str):
-        bandwidth = select_bandwidth(scores, kernel, bandwidth)
-    omega = long_run_covariance(scores, kernel, float(bandwidth)) * cost.n_samples
+    omega = long_run(scores, kernel, bandwidth)[0] * cost.n_samples
     try:
         lam = np.sort(np.linalg.eigvals(np.linalg.solve(H, omega)).real)
     except np.linalg.LinAlgError:

@@ -29,7 +29,7 @@ import numpy as np
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.crossval import cross_validate, paired, run_folds
-from bikeopt.estimation.evidence import criteria, evidence_of, inflation
+from bikeopt.estimation.evidence import BANDWIDTHS, criteria, evidence_of, inflation
 from bikeopt.estimation.fit import fit
 from bikeopt.estimation.given import GivenRuns
 from bikeopt.estimation.problem import IdentificationProblem
@@ -62,8 +62,9 @@ class SelectionSettings:
         Extra seeded starts per fold besides the warm start.
     kernel : {"bartlett", "parzen", "qs"}
         Kernel of the residuals' long-run variance.
-    bandwidth : {"andrews", "newey-west"} or float
-        Its bandwidth rule or bandwidth [samples].
+    bandwidth : {"plateau", "andrews", "newey-west"} or float
+        Its bandwidth rule (:func:`bikeopt.estimation.evidence.long_run`) or bandwidth
+        [samples].
     neff : {"scores", "residuals"}
         How the effective number of samples is found (module docstring).
     """
@@ -75,11 +76,16 @@ class SelectionSettings:
     seed: int = 0
     cv_starts: int = 0
     kernel: str = "qs"
-    bandwidth: object = "andrews"
+    bandwidth: object = "plateau"
     neff: str = "scores"
 
     def __post_init__(self):
         where = "selection settings"
+        bw = self.bandwidth
+        if not (bw in BANDWIDTHS if isinstance(bw, str) else
+                isinstance(bw, (int, float)) and not isinstance(bw, bool) and bw >= 0):
+            raise BikeoptInputError("bandwidth", bw, f"one of {BANDWIDTHS} or a number of "
+                                    "samples >= 0", where)
         if self.neff not in NEFF_METHODS:
             raise BikeoptInputError("neff", self.neff, f"one of {NEFF_METHODS}", where)
         if self.criterion not in CRITERIA:
