@@ -38,7 +38,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--speed", type=float, default=2.8)
-    ap.add_argument("--half-width", type=float, default=0.03, help="[s] around the estimate")
+    ap.add_argument("--half-width", type=float, default=0.03, help="[s] around the estimate "
+                    "for a delay the analysis leaves free (others: 4 predicted sd, >= 5 ms)")
     ap.add_argument("--points", type=int, default=13)
     ap.add_argument("--out", default="docs/figures/delay_profiles.png")
     args = ap.parse_args()
@@ -55,8 +56,10 @@ def main() -> int:
     curves = []
     for name in DELAYS:
         i = cost.free.index(name)
-        grid = np.clip(theta[i] + np.linspace(-args.half_width, args.half_width, args.points),
-                       lower[i], upper[i])
+        sd = result.diagnostics["identifiability"]["std"].get(name)
+        half = args.half_width if sd is None or not np.isfinite(sd) or sd > 0.025 else max(
+            4.0 * sd, 0.005)
+        grid = np.clip(theta[i] + np.linspace(-half, half, args.points), lower[i], upper[i])
         values, costs = profile_values(cost, theta, lower, upper, i, np.unique(grid))
         deviance = n_eff * (costs - v_hat) / v_hat
         lo, hi = result.interval_95[name]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -42,8 +41,8 @@ def synthetic():
 class LinearCost:
     """``V_N = |y - X theta|^2 / N``, whose Hessian is exactly ``2 X'X / N``.
 
-    Duck-types the parts of GrayBoxCost the baseline uses (free, value, terms, n_samples and
-    the rider's bounds and start box).
+    Duck-types the parts of GrayBoxCost the baseline uses (free, value, terms, n_samples,
+    bounds_of and start_box_of).
     """
 
     def __init__(self, seed=3, n=400):
@@ -54,10 +53,13 @@ class LinearCost:
         self.free = ("a", "b", "c")
         self.n_samples = n
         self.terms = (CostTerm("delta", 1.0, 1.0),)
-        box = {"a": (0.0, 5.0), "b": (-5.0, 0.0), "c": (0.0, 8.0)}
-        rider = SimpleNamespace(bounds_of=lambda g: (-math.inf, math.inf),
-                                start_box_of=lambda g: box[g])
-        self.loop = SimpleNamespace(rider=rider)
+        self.box = {"a": (0.0, 5.0), "b": (-5.0, 0.0), "c": (0.0, 8.0)}
+
+    def bounds_of(self, name):
+        return (-math.inf, math.inf)
+
+    def start_box_of(self, name):
+        return self.box[name]
 
     def value(self, theta):
         e = self.y - self.X @ np.asarray(theta)

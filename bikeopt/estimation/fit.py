@@ -144,10 +144,10 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
             # reproduce its own estimate (a misspecified structure, or noise the replays lack).
             # The uncorrected intervals stand; the record says so ("applied": false).
             fix = None
-    record, undetermined = identifiability_record(cost, theta, measured)
+    record, unidentified = identifiability_record(cost, theta, measured)
     diagnostics["identifiability"] = record
-    if structural and undetermined:
-        chosen = undetermined_intervals(chosen, undetermined, lower, upper, cost.free)
+    if structural and unidentified:
+        chosen = undetermined_intervals(chosen, unidentified, lower, upper, cost.free)
         methods[f"{chosen.method}-bounded"] = chosen
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
@@ -186,17 +186,20 @@ def identifiability_record(cost, theta, meat=None):
     -------
     record : dict
         :meth:`Identifiability.to_dict`, or ``{"error": ...}``.
-    undetermined : tuple of str
+    unidentified : tuple of str
+        Parameters whose predicted standard deviation is infinite or above their own scale
+        (``|theta|``, 25 ms for a delay): the data leave them free, not merely imprecise.
     """
     try:
         result = assess(meat or cost, theta, noise="hac")
     except BikeoptInputError as exc:
         return {"error": str(exc)}, ()
-    return result.to_dict(), tuple(result.undetermined)
+    loose = tuple(n for n, r in result.relative_std.items() if not r <= 1.0)
+    return result.to_dict(), loose
 
 
 def undetermined_intervals(chosen, undetermined, lower, upper, names):
-    """``chosen`` with every undetermined parameter's interval set to its bounds.
+    """``chosen`` with every unidentified parameter's interval set to its bounds.
 
     Along a direction the outputs do not depend on, a sandwich covariance is 0/0 and its
     interval means nothing; the data leave such a parameter anywhere within its bounds.
@@ -216,8 +219,8 @@ def undetermined_intervals(chosen, undetermined, lower, upper, names):
     for name in undetermined:
         i = list(names).index(name)
         lo[name], hi[name] = float(lower[i]), float(upper[i])
-    details = {**chosen.details, "undetermined": list(undetermined),
-               "undetermined interval": "the parameter's bounds"}
+    details = {**chosen.details, "unidentified": list(undetermined),
+               "unidentified interval": "the parameter's bounds (predicted sd above its scale)"}
     return replace(chosen, lower=lo, upper=hi, details=details)
 
 
