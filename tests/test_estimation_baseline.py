@@ -117,9 +117,8 @@ def test_cvs_follow_eq_3_14_to_3_16_on_a_known_hessian():
 def test_gain_at_a_bound_gets_no_cv():
     """A gain pinned at its bound by the descent is reported and gets a NaN CV."""
     lc = LinearCost()
-    lc.loop.rider.bounds_of = lambda g: (-math.inf, 3.0) if g == "c" else (-math.inf, math.inf)
-    lc.loop.rider.start_box_of = lambda g: {"a": (0.0, 5.0), "b": (-5.0, 0.0),
-                                            "c": (0.0, 3.0)}[g]
+    lc.bounds_of = lambda g: (-math.inf, 3.0) if g == "c" else (-math.inf, math.inf)
+    lc.box["c"] = (0.0, 3.0)
     res = fit_baseline(lc, seed=0, settings=GASettings(max_generations=3))
     assert res.estimates["c"] == pytest.approx(3.0, abs=1e-9)
     assert res.at_bound == ("c",)
