@@ -90,6 +90,34 @@ def test_rank_drops_exactly_for_collinear_columns_and_names_the_combination(fact
     assert np.isinf(other.std)
 
 
+def test_a_parameter_without_information_does_not_mask_a_trade_off():
+    """The neuromuscular filter against a Golgi delay (problems/vdrop_structure_lateral.py).
+
+    ``b`` and ``c`` trade off exactly, ``d`` carries 1e-24 of the others' information and a
+    1e-6 share of the null vector (a computed null vector's error). In the gains' own units
+    ``d`` dominated the normalised null vector and hid ``c``'s loading (1e-10): ``c`` came out
+    determined. The truth is the pseudo-inverse built from the construction.
+    """
+    rng = np.random.default_rng(7)
+    names = ("a", "b", "c", "d")
+    u = np.array([0.0, 0.6, -0.8, 1e-6])
+    u /= np.linalg.norm(u)
+    # An orthonormal basis whose first vector is the null direction u.
+    Q, _ = np.linalg.qr(np.column_stack([u, rng.normal(size=(4, 3))]))
+    Q[:, 0] = u
+    lam = np.array([0.0, 0.5, 1.0, 2.0])
+    unit = (Q * lam) @ Q.T
+    d = np.array([300.0, 1.0, 1e3, 1e-12])
+    info = d[:, None] * unit * d[None, :]
+    theta = np.array([1.0, 2.0, 0.5, 0.03])
+    res = analyze(names, theta, info)
+    assert np.isinf(res.std["b"]) and np.isinf(res.std["c"])
+    pinv = (Q[:, 1:] / lam[1:]) @ Q[:, 1:].T
+    assert res.std["a"] == pytest.approx(np.sqrt(pinv[0, 0]) / d[0], rel=1e-8)
+    assert res.std["d"] == pytest.approx(np.sqrt(pinv[3, 3]) / d[3], rel=1e-6)
+    assert "c" not in res.determined and "a" in res.determined
+
+
 def pulses(n, dt=0.005, every=2.0, width=0.1, amplitude=150.0):
     t = dt * np.arange(n)
     return np.where(((t - 0.5) % every) < width, amplitude, 0.0) * (t >= 0.5)

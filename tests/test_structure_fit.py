@@ -91,7 +91,11 @@ def test_torque_feedback_hides_the_filter_and_the_golgi_delay():
     cost, _ = problem.build()
     theta = np.array([truth[n] for n in cost.free])
     analysis = assess(cost, theta, noise="white", sigma=SIGMA, scale=cost.scales(theta))
-    assert {"tau_golgi", "omega_c", "K_Tdelta"} <= set(analysis.undetermined)
+    # The whole family is undetermined, zeta and every gain with it (an earlier null-space test
+    # let tau_golgi, which has no information at all, hide zeta's loading).
+    family = {"omega_c", "zeta", *problem.rider.free_gains}
+    assert {"tau_golgi"} | family <= set(analysis.undetermined)
+    assert all(np.isinf(analysis.std[n]) for n in family)
     assert {"tau_visual", "tau_vestibular"} <= set(analysis.determined)
     # The null direction: every gain and the filter's damping up, the cut-off down.
     weakest = dict(zip(analysis.names, analysis.eigenvectors[:, 1], strict=True))
@@ -114,12 +118,22 @@ def test_noise_free_pulls_give_back_every_determined_parameter(tmp_path):
     assert result.units["tau_visual"] == "s" and result.units["omega_c"] == "rad/s"
     record = result.diagnostics["identifiability"]
     assert "tau_golgi" in record["undetermined"]
+    # Undetermined: its bounds are its interval, and no profile was spent on it.
+    assert result.interval_95["tau_golgi"] == [0.0, 0.3]
+    assert result.interval_method == "parametric"
+    assert "tau_golgi" not in result.uncertainty["parametric"]["profiled"]
     path = result.save(tmp_path / "fit.json")
     again = FitResult.load(path)
     assert again.problem.rider.structure == problem.rider.structure
     assert again.estimates == result.estimates
     assert json.loads(path.read_text())["problem"]["rider"]["structure"][0]["name"] == \
         "tau_vestibular"
+
+
+def test_only_takes_one_group_by_name():
+    one = riders.vdrop().with_free_delays(only="visual")
+    assert one.structure == riders.vdrop().with_free_delays(only=("visual",)).structure
+    assert [p.name for p in one.structure] == ["tau_visual"]
 
 
 def test_structure_round_trips_through_the_problem_dict():

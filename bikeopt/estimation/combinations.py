@@ -68,9 +68,13 @@ class Combination:
                        "relative_std": self.relative_std, "scaled_std": self.scaled_std})
 
 
-ESTIMABLE_RTOL = 1e-8
-"""A combination whose coefficient vector has more than this share on a null direction (after
-normalising both) is not estimable: infinite standard deviation."""
+ESTIMABLE_RTOL = 1e-4
+"""A combination whose coefficient vector has more than this share on a null direction (both
+normalised in the unit-diagonal coordinates, :class:`NullSpace`) is not estimable: infinite
+standard deviation. A computed null vector carries the information's own error divided by the
+spectral gap in every component (seen: 1e-6 for the delays, which are orthogonal to the exact
+trade-off of the neuromuscular filter and the torque feedback in
+``problems/vdrop_structure_lateral.py``); a real trade-off loads at 0.01 and more."""
 
 SINGULAR_RTOL = 1e-13
 """Eigenvalues of the unit-diagonal information below this fraction of the largest are zero
@@ -94,8 +98,8 @@ def pseudo_covariance(info, rtol: float = SINGULAR_RTOL):
     -------
     C : ndarray, shape (p, p)
         ``info^-1``, or the pseudo-inverse on the identified subspace.
-    null : ndarray, shape (p, k)
-        Unit-norm basis of the null space, in the gains' own coordinates.
+    null : NullSpace
+        The null space (empty when ``info`` is regular).
     eigenvalues : ndarray, shape (p,)
         Of the unit-diagonal scaling, ascending (for the rank at another tolerance).
     """
@@ -105,10 +109,34 @@ def pseudo_covariance(info, rtol: float = SINGULAR_RTOL):
     lam, V = np.linalg.eigh(info / np.outer(d, d))
     keep = lam > rtol * lam.max() if lam.max() > 0 else np.zeros(lam.size, bool)
     inv = (V[:, keep] / lam[keep]) @ V[:, keep].T
-    # A null vector u of D^-1 I D^-1 is the null vector D^-1 u of I.
-    null = V[:, ~keep] / d[:, None]
-    null = null / np.linalg.norm(null, axis=0, keepdims=True) if null.size else null
-    return inv / np.outer(d, d), null, lam
+    return inv / np.outer(d, d), NullSpace(V[:, ~keep], d), lam
+
+
+@dataclass(frozen=True, eq=False)
+class NullSpace:
+    """The null space of an information matrix, kept in its equilibrated coordinates.
+
+    In ``theta~ = D theta`` (``D = diag(sqrt(I_ii))``) the information has a unit diagonal and
+    a null vector ``u`` of it is the null vector ``D^-1 u`` of ``I``. Orthogonality is tested
+    there: in the gains' own units a parameter the data do not inform at all (a tiny ``I_ii``)
+    would dominate every normalised null vector and hide the others' loadings on it.
+
+    Attributes
+    ----------
+    unit : ndarray, shape (p, k)
+        Unit-norm null vectors of the unit-diagonal information.
+    d : ndarray, shape (p,)
+        ``sqrt(I_ii)`` (1 where zero) [1 / gain unit].
+    """
+
+    unit: np.ndarray
+    d: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Number of entries of :attr:`unit` (0: no null space)."""
+        return int(self.unit.size)
+
 
 
 def scales(names, theta, scale=None) -> np.ndarray:
@@ -143,23 +171,26 @@ def scales(names, theta, scale=None) -> np.ndarray:
     return s
 
 
-def estimable(a, null) -> bool:
+def estimable(a, null: NullSpace) -> bool:
     """Whether ``a' theta`` is orthogonal to the null space (:data:`ESTIMABLE_RTOL`).
+
+    ``a' theta = (D^-1 a)' theta~``: the test is ``|u' D^-1 a| <= rtol |D^-1 a|`` for every
+    null vector ``u`` of the unit-diagonal information (:class:`NullSpace`).
 
     Parameters
     ----------
     a : array_like, shape (p,)
-    null : ndarray, shape (p, k)
-        Unit-norm null-space basis (:func:`pseudo_covariance`).
+    null : NullSpace
+        From :func:`pseudo_covariance`.
 
     Returns
     -------
     bool
     """
-    a = np.asarray(a, dtype=float)
     if not null.size:
         return True
-    return bool(np.abs(a @ null).max() <= ESTIMABLE_RTOL * np.linalg.norm(a))
+    a = np.asarray(a, dtype=float) / null.d
+    return bool(np.abs(a @ null.unit).max() <= ESTIMABLE_RTOL * np.linalg.norm(a))
 
 
 def combination(names, theta, information, coefficients, level: float = 0.95,
@@ -206,7 +237,7 @@ def evaluate(names, theta, C, null, a, z: float, s) -> Combination:
     theta : ndarray, shape (p,)
     C : ndarray, shape (p, p)
         From :func:`pseudo_covariance`.
-    null : ndarray, shape (p, k)
+    null : NullSpace
         From :func:`pseudo_covariance`.
     a : ndarray, shape (p,)
     z : float

@@ -313,13 +313,13 @@ class GrayBoxCost:
         """Stacked weighted residuals ``r`` and their exact Jacobian, ``V_N = r'r / N``.
 
         Rows run over runs, then terms, then samples (the layout
-        :func:`bikeopt.estimation.robust.scores_from_stacked` reads). The sensitivities come
-        from one loop run per free gain (:meth:`ClosedLoop.gain_sensitivities`).
+        :func:`bikeopt.estimation.robust.scores_from_stacked` reads), from
+        :meth:`sensitivities`.
 
         Parameters
         ----------
         theta : array_like, shape (p,)
-            Free gains.
+            Free parameters, in the order of :attr:`free`.
 
         Returns
         -------
@@ -328,15 +328,45 @@ class GrayBoxCost:
         J : ndarray, shape (n_terms * N, p)
             ``dr / dtheta``.
         """
-        K = self.full_gains(theta)
         rs, Js = [], []
-        for i, out in enumerate(self._simulate(theta)):
-            sens = self.loop.gain_sensitivities(out, K, self._col)[:, :, self._idx]
+        outs = self._simulate(theta)
+        for i, (out, sens) in enumerate(zip(outs, self.sensitivities(theta), strict=True)):
             for k, (t, e) in enumerate(zip(self.terms, self._residuals(i, out), strict=True)):
                 s = np.sqrt(t.weight)
                 rs.append(s * e)
                 Js.append(s * sens[:, k, :] / t.scale)
         return np.concatenate(rs), np.vstack(Js)
+
+    def sensitivities(self, theta) -> list[np.ndarray]:
+        """Exact ``d yhat / d theta`` of every term's channel, per run.
+
+        One loop run per free gain (:meth:`ClosedLoop.gain_sensitivities`).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        list of ndarray, shape (N, n_terms, p)
+            [channel unit per parameter unit], terms in the order of :attr:`terms`.
+        """
+        K = self.full_gains(theta)
+        return [self.loop.gain_sensitivities(out, K, self._col)[:, :, self._idx]
+                for out in self._simulate(theta)]
+
+    def loop_at(self, theta) -> ClosedLoop:
+        """The loop whose outputs the cost compares at ``theta`` (a gains-only cost has one).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        ClosedLoop
+        """
+        return self.loop
 
     def outputs(self, theta) -> list[np.ndarray]:
         """Simulated outputs of every run at ``theta``.

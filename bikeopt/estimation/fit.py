@@ -115,22 +115,21 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     bound = np.array([g in unc.at_bound for g in cost.free])
     use_meat = meat is not None and settings.scores != "fit"
     measured = meat if use_meat else None
-    structural = isinstance(cost, StructuralCost)
-    # The noise-model covariance is written for gains; with a structure the sandwich serves.
-    wanted = "sandwich" if structural and settings.interval == "parametric" else settings.interval
-    if wanted != settings.interval:
-        diagnostics["interval_note"] = ("parametric intervals cover gains only; a fit with "
-                                        "delays or neuromuscular parameters uses the sandwich")
-    # Profiles (a few IPOPT solves per gain at a bound) only for the method of interval_95.
-    methods = {} if structural else {"parametric": intervals.model_based(
-                   cost, theta, H, lower, upper, bound, meat=measured,
-                   profile=settings.profile and settings.interval == "parametric")}
+    record, unidentified = identifiability_record(cost, theta, measured)
+    diagnostics["identifiability"] = record
+    bounded = unidentified if isinstance(cost, StructuralCost) else ()
+    # Profiles (a few IPOPT solves per parameter at a bound) only for the method of interval_95,
+    # and not for a parameter whose interval will be its bounds.
+    profile = settings.profile and (set(cost.free) - set(bounded) if bounded else True)
+    methods = {"parametric": intervals.model_based(
+        cost, theta, H, lower, upper, bound, meat=measured,
+        profile=settings.interval == "parametric" and profile)}
     methods.update({"sandwich": intervals.sandwich(
                    cost, theta, H, lower, upper, bound, m, meat=measured,
-                   profile=settings.profile and wanted == "sandwich"),
+                   profile=settings.interval == "sandwich" and profile),
                "white": intervals.classical(unc, theta, "white"),
                "thesis": intervals.classical(unc, theta, "thesis")})
-    chosen = methods[wanted]
+    chosen = methods[settings.interval]
     fix = None
     if replay is not None:
         fix = correct(replay, theta, lower, upper, bound, hessian=H,
@@ -144,10 +143,8 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
             # reproduce its own estimate (a misspecified structure, or noise the replays lack).
             # The uncorrected intervals stand; the record says so ("applied": false).
             fix = None
-    record, unidentified = identifiability_record(cost, theta, measured)
-    diagnostics["identifiability"] = record
-    if structural and unidentified:
-        chosen = undetermined_intervals(chosen, unidentified, lower, upper, cost.free)
+    if bounded:
+        chosen = undetermined_intervals(chosen, bounded, lower, upper, cost.free)
         methods[f"{chosen.method}-bounded"] = chosen
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
@@ -187,22 +184,25 @@ def identifiability_record(cost, theta, meat=None):
     record : dict
         :meth:`Identifiability.to_dict`, or ``{"error": ...}``.
     unidentified : tuple of str
-        Parameters whose predicted standard deviation is infinite or above their own scale
-        (``|theta|``, 25 ms for a delay): the data leave them free, not merely imprecise.
+        Parameters the analysis does not call determined (predicted standard deviation above
+        a tenth of their scale, ``|theta|`` or 25 ms for a delay, or infinite): within their
+        bounds the data leave them free or too loose for a linear interval to mean anything.
     """
     try:
         result = assess(meat or cost, theta, noise="hac")
     except BikeoptInputError as exc:
         return {"error": str(exc)}, ()
-    loose = tuple(n for n, r in result.relative_std.items() if not r <= 1.0)
-    return result.to_dict(), loose
+    return result.to_dict(), tuple(result.undetermined)
 
 
 def undetermined_intervals(chosen, undetermined, lower, upper, names):
     """``chosen`` with every unidentified parameter's interval set to its bounds.
 
     Along a direction the outputs do not depend on, a sandwich covariance is 0/0 and its
-    interval means nothing; the data leave such a parameter anywhere within its bounds.
+    interval means nothing; the data leave such a parameter anywhere within its bounds. A
+    delay known only to tens of ms sits in a cost with several minima (the proprioceptive
+    delay of ``problems/vdrop_structure_lateral.py`` at 0 and 120 ms within 0.04 % of the
+    cost): a Wald interval around one of them covered the truth in 44 of 59 realizations.
 
     Parameters
     ----------
@@ -220,7 +220,8 @@ def undetermined_intervals(chosen, undetermined, lower, upper, names):
         i = list(names).index(name)
         lo[name], hi[name] = float(lower[i]), float(upper[i])
     details = {**chosen.details, "unidentified": list(undetermined),
-               "unidentified interval": "the parameter's bounds (predicted sd above its scale)"}
+               "unidentified interval": "the parameter's bounds (not determined: predicted sd "
+                                        "above a tenth of its scale)"}
     return replace(chosen, lower=lo, upper=hi, details=details)
 
 

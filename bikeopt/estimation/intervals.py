@@ -119,19 +119,19 @@ def _wald(names, theta, cov, z, method, level, details) -> Intervals:
 
 
 def _bounded(out: Intervals, cost, theta, hessian, lower, upper, at_bound, cov_free,
-             profile: bool) -> Intervals:
-    """``out`` with the gains at or near a bound profiled (or clipped)."""
+             profile) -> Intervals:
+    """``out`` with the gains at or near a bound profiled (``profile``: all, none or these)."""
     names = list(out.std)
     lo, hi = dict(out.lower), dict(out.upper)
     near = [i for i, g in enumerate(names)
             if at_bound[i] or lo[g] < lower[i] or hi[g] > upper[i]]
-    if not (profile and near):
-        for i in near:
+    chosen = [i for i in near if profile is True or (profile and names[i] in profile)]
+    for i in near:
+        if i not in chosen:
             g = names[i]
             lo[g], hi[g] = max(lo[g], lower[i]), min(hi[g], upper[i])
-        return replace(out, lower=lo, upper=hi)
     profiled = []
-    for i in near:
+    for i in chosen:
         # The profile's calibration frees only gain i among the bound ones: a gain at a bound
         # takes its variance from the all-free covariance, any other from the reported one.
         cov_i = cov_free if at_bound[i] else out.cov
@@ -144,7 +144,7 @@ def _bounded(out: Intervals, cost, theta, hessian, lower, upper, at_bound, cov_f
 
 
 def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=None,
-                profile: bool = True) -> Intervals:
+                profile=True) -> Intervals:
     """The default intervals: the noise-model covariance (:mod:`bikeopt.estimation.parametric`).
 
     Parameters
@@ -160,8 +160,9 @@ def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=
     level : float
     meat : GrayBoxCost, optional
         The same runs' measured signals (their residuals give the noise levels).
-    profile : bool
-        Profile the gains at or near a bound.
+    profile : bool or collection of str
+        Profile the gains at or near a bound (all, none, or those named; the others' intervals
+        are clipped at the bound).
 
     Returns
     -------
@@ -177,7 +178,7 @@ def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=
 
 
 def sandwich(cost, theta, hessian, lower, upper, at_bound, n_residuals: int, level=LEVEL,
-             meat=None, profile: bool = True) -> Intervals:
+             meat=None, profile=True) -> Intervals:
     """The HAC sandwich intervals (module docstring).
 
     Parameters
@@ -197,8 +198,9 @@ def sandwich(cost, theta, hessian, lower, upper, at_bound, n_residuals: int, lev
     meat : GrayBoxCost, optional
         A cost on the same runs whose residuals give the scores (the measured signals for a
         non-parametric fit); default ``cost`` itself.
-    profile : bool
-        Profile the gains at or near a bound (otherwise their interval is clipped at it).
+    profile : bool or collection of str
+        Profile the gains at or near a bound (all, none, or those named; otherwise their
+        interval is clipped at it).
 
     Returns
     -------

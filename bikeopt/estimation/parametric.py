@@ -75,9 +75,10 @@ def estimate(cost, theta, meat=None) -> NoiseModel:
     NoiseModel
     """
     source = meat or cost
-    rate = 1.0 / cost.loop.dt
+    loop = cost.loop_at(theta)
+    rate = 1.0 / loop.dt
     K = cost.full_gains(theta)
-    names = cost.loop.output_names
+    names = loop.output_names
     channels = [t.channel for t in cost.terms if t.kind == "fit"]
     sigma_u = float(np.sqrt(np.mean([input_noise_std(run.w) ** 2 for run in source.runs])))
     n_max = max(r.w.size for r in source.runs)
@@ -86,7 +87,7 @@ def estimate(cost, theta, meat=None) -> NoiseModel:
     # variance, not its low-frequency level); every part's low-passed variance is exact.
     taps = signal.firwin(101, LOW_PASS, fs=rate)
     h_remnant, h_input = (signal.lfilter(taps, 1.0, h, axis=0)
-                          for h in impulse_responses(cost.loop, K, n_max))
+                          for h in impulse_responses(loop, K, n_max))
     keep = taps.size  # the filter's start-up is left out of the residual's variance
     levels = {c: [] for c in channels}
     rest, response = 0.0, 0.0
@@ -146,13 +147,14 @@ def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
     ndarray, shape (p, p)
     """
     K = cost.full_gains(theta)
-    names = cost.loop.output_names
+    loop = cost.loop_at(theta)
+    names = loop.output_names
     fit_terms = [k for k, t in enumerate(cost.terms) if t.kind == "fit" and t.weight > 0]
     cols = [names.index(cost.terms[k].channel) for k in fit_terms]
     p = len(cost.free)
     total = np.zeros((p, p))
-    for out in cost.outputs(theta):
-        J = cost.loop.gain_sensitivities(out, K, cols)[:, :, cost._idx]  # (N, terms, p)
+    for out, sens in zip(cost.outputs(theta), cost.sensitivities(theta), strict=True):
+        J = sens[:, fit_terms, :]  # (N, fit terms, p)
         og = np.zeros((out.shape[0], len(names)))
         M = np.empty((out.shape[0], p))
         coef = [2.0 * cost.terms[k].weight / cost.terms[k].scale**2 for k in fit_terms]
@@ -161,13 +163,13 @@ def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
             total += coef[n] ** 2 * sigma**2 * J[:, n, :].T @ J[:, n, :]
         impulse = None
         if noise.input_std > 0:
-            impulse = impulse_responses(cost.loop, K, out.shape[0])[1]
+            impulse = impulse_responses(loop, K, out.shape[0])[1]
             Uw = np.empty((out.shape[0], p))
         for j in range(p):
             og[:] = 0.0
             for n, col in enumerate(cols):
                 og[:, col] += coef[n] * J[:, n, j]
-            M[:, j] = cost.loop.injection_gradient(og, K)[:, 0]
+            M[:, j] = loop.injection_gradient(og, K)[:, 0]
             if impulse is not None:
                 Uw[:, j] = _transpose_response(og, impulse)
         total += noise.remnant_std**2 * M.T @ M

@@ -64,7 +64,8 @@ class StructuralCost(GrayBoxCost):
                         for c in p.channels}
         self.state_inputs = any(p.kind == "neuromuscular" for p in self.structure)
         self._loops: dict = {}
-        super().__init__(self._loop_at(self.nominal_structure()), runs, terms, rider.free_gains)
+        super().__init__(self._entry(self.nominal_structure())[0], runs, terms,
+                         rider.free_gains)
         self.n_gains = len(self.free)
         self.free = self.free + tuple(p.name for p in self.structure)
         self.parameters = tuple(
@@ -87,9 +88,6 @@ class StructuralCost(GrayBoxCost):
         delays, nm = self.rider.delays.as_dict(), self.base_neuromuscular
         return np.array([delays[p.channels[0]] if p.kind == "delay" else getattr(nm, p.name)
                          for p in self.structure])
-
-    def _loop_at(self, values) -> ClosedLoop:
-        return self._entry(values)[0]
 
     def _entry(self, values):
         """``(loop, inputs per run)`` at the structure's ``values`` (a few kept)."""
@@ -297,8 +295,8 @@ class StructuralCost(GrayBoxCost):
             return np.full((n, n), np.nan)
         return sum(H for _, H, _ in parts)
 
-    def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
-        """Stacked weighted residuals and their exact Jacobian (as :meth:`GrayBoxCost.jacobian`).
+    def sensitivities(self, theta) -> list[np.ndarray]:
+        """Exact ``d yhat / d theta`` over gains and structure, per run (one run per parameter).
 
         Parameters
         ----------
@@ -306,21 +304,14 @@ class StructuralCost(GrayBoxCost):
 
         Returns
         -------
-        r : ndarray, shape (n_terms * N,)
-        J : ndarray, shape (n_terms * N, p)
+        list of ndarray, shape (N, n_terms, p)
         """
         outs = self._simulate(theta)
         K = self.full_gains(theta)
         derivs = LoopDerivatives(self.loop, self.parameters)
-        rs, Js = [], []
-        for i, (run, out) in enumerate(zip(self.runs, outs, strict=True)):
-            sens = [derivs.sensitivity(derivs.injection(p, out, K, run.w), K)
-                    for p in self.parameters]
-            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                s = np.sqrt(t.weight)
-                rs.append(s * e)
-                Js.append(s * np.column_stack([j[:, col] for j in sens]) / t.scale)
-        return np.concatenate(rs), np.vstack(Js)
+        return [np.stack([derivs.sensitivity(derivs.injection(p, out, K, run.w), K)[:, self._col]
+                          for p in self.parameters], axis=2)
+                for run, out in zip(self.runs, outs, strict=True)]
 
 
 def structure_starts(cost: StructuralCost, gains, n: int, seed: int, max_rounds: int = 50):

@@ -150,7 +150,7 @@ def free_delays(channels, grouping: str = "modality", bounds=None, start_box=Non
     start_box : dict of str -> tuple, optional
         Per group ``(low, high)`` [s] (default :data:`DELAY_START`, or the bounds' span for a
         channel grouping's channels).
-    only : sequence of str, optional
+    only : str or sequence of str, optional
         Free only these groups.
 
     Returns
@@ -159,6 +159,7 @@ def free_delays(channels, grouping: str = "modality", bounds=None, start_box=Non
     """
     groups = delay_groups(channels, grouping)
     if only is not None:
+        only = (only,) if isinstance(only, str) else tuple(only)
         unknown = [g for g in only if g not in groups]
         if unknown:
             raise BikeoptInputError("delay groups", unknown, f"groups of {sorted(groups)}")
