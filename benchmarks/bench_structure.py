@@ -10,14 +10,22 @@ written, ``problems/vdrop_structure_lateral.py`` builds the problem on it, and t
 1. the identifiability analysis at the truth (HAC information of the problem's residuals there,
    delays on a 25 ms scale so that "determined" means a predicted sd of at most 2.5 ms,
    ``bikeopt.estimation.structural.DELAY_SCALE``) says which parameters the pulls determine;
-2. the fit of gains, delays and filter (``--starts`` gains-only starts, 2 structural starts)
-   gives estimates and 95 % intervals (HAC sandwich);
-3. the gains-only fit of the same data at the thesis's structure is timed alongside.
+2. the fit of everything (gains, four delays, filter; ``--starts`` gains-only starts, 2
+   structural starts) gives estimates and 95 % intervals (HAC sandwich; bounds where the
+   analysis at the estimate does not call a parameter determined): the check that what the
+   analysis calls undetermined comes with a wide interval that covers the truth;
+3. the fit a user makes after the analysis, ``delays="determinable"`` (the vestibular and
+   visual delays and the filter free, the proprioceptive delay free in its physiological range,
+   the Golgi delay held; 4 structural starts): the recovery of the determined delays and the
+   coverage of their intervals;
+4. the gains-only fit of the same data at the thesis's structure is timed alongside.
 
 Per case and parameter the table gives how often the analysis calls it determined, the bias and
 spread of the estimates, how often a delay lands within 5 ms of the truth (``omega_c``: within
-5 %), and the coverage of the intervals. Targets (issue 15): for every determined delay within
-5 ms in at least 90 % and coverage 90-98 %; ``omega_c`` within 5 %; a structural fit at most 10
+5 %), and the coverage of the intervals, for both fits. Targets (issue 15): for every delay the
+analysis determines in most realizations, within 5 ms in at least 90 % and coverage 90-98 %
+(determinable fit); for the others an interval covering the truth in at least 90 % (full fit);
+``omega_c`` within 5 % where determined, else covered; a full structural fit at most 10
 gains-only fits (median ratio of wall times, same run).
 
 Rows are appended to ``OUT/rows.jsonl`` as realizations finish: a rerun continues.
@@ -41,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bikeopt.runtime import single_blas_thread
+from bikeopt.runtime import code_identity, single_blas_thread
 
 single_blas_thread()
 
@@ -97,8 +105,16 @@ def _generated(condition, speed, seed, tmp):
     return problem.with_changes(data=data), truth
 
 
+def _summary(result) -> dict:
+    return {"estimate": result.estimates, "interval_95": result.interval_95,
+            "method": result.interval_method, "converged": result.n_converged,
+            "cost": result.cost,
+            "determined_at_estimate": result.diagnostics.get("identifiability", {}).get(
+                "determined")}
+
+
 def realization(case: str, seed: int, starts: int) -> list:
-    """Generate, analyse and fit one realization."""
+    """Generate, analyse and fit one realization (the module docstring's steps 1-4)."""
     condition, speed = CASES[case]
     with tempfile.TemporaryDirectory() as tmp:
         problem, truth = _generated(condition, speed, seed, tmp)
@@ -107,66 +123,92 @@ def realization(case: str, seed: int, starts: int) -> list:
         theta = np.array([truth[n] for n in cost.free])
         analysis = assess(cost, theta, noise="hac", scale=cost.scales(theta))
         predicted = {n: float(v) for n, v in analysis.std.items()}
-        settings_fit = FitSettings(starts=starts, seed=seed, structure_starts=2)
         t0 = time.perf_counter()
-        result = fit(problem, settings_fit, products=products)
+        full = fit(problem, FitSettings(starts=starts, seed=seed, structure_starts=2),
+                   products=products)
         structural = time.perf_counter() - t0
+        structure = load_problem_file(PROBLEM).factory(
+            condition=condition, speed=speed, delays="determinable").rider.structure
+        chosen = problem.with_changes(rider=replace(problem.rider, structure=structure))
+        determinable = fit(chosen, FitSettings(starts=starts, seed=seed, structure_starts=4),
+                           products=products)
         gains_only = problem.with_changes(rider=replace(problem.rider, structure=()))
         t0 = time.perf_counter()
-        plain = fit(gains_only, settings_fit, products=products)
+        plain = fit(gains_only, FitSettings(starts=starts, seed=seed, structure_starts=2),
+                    products=products)
         plain_seconds = time.perf_counter() - t0
         if products is not None:
             shutil.rmtree(products.fir, ignore_errors=True)
-    return [{"case": case, "seed": seed, "truth": {n: truth[n] for n in cost.free},
-            "determined": list(analysis.determined), "predicted_std": predicted,
-            "estimate": result.estimates, "interval_95": result.interval_95,
-            "method": result.interval_method, "converged": result.n_converged,
-            "seconds": structural, "gains_only_seconds": plain_seconds,
-            "gains_only_estimate": plain.estimates,
-            "identifiability_at_estimate": result.diagnostics.get("identifiability", {}).get(
-                "determined")}]
+    return [{"case": case, "seed": seed, "code": code_identity(),
+             "truth": {n: truth[n] for n in cost.free},
+             "determined": list(analysis.determined), "predicted_std": predicted,
+             **_summary(full), "determinable": _summary(determinable),
+             "seconds": structural, "gains_only_seconds": plain_seconds,
+             "gains_only_estimate": plain.estimates}]
+
+
+def _cells(rs, name, fit=None):
+    """Bias, spread, within and covered of one parameter over the rows (``fit``: a sub-fit)."""
+    rs = [r for r in rs if (r[fit] if fit else r)["converged"] > 0 and name in
+          (r[fit] if fit else r)["estimate"]]
+    if not rs:
+        return None
+    truth = np.array([r["truth"][name] for r in rs])
+    est = np.array([(r[fit] if fit else r)["estimate"][name] for r in rs])
+    lo, hi = np.array([(r[fit] if fit else r)["interval_95"][name] for r in rs], dtype=float).T
+    err = est - truth
+    within = (int(np.sum(np.abs(err) <= 0.005)) if name.startswith("tau_") else
+              int(np.sum(np.abs(err) <= 0.05 * np.abs(truth))) if name == "omega_c" else None)
+    return {"n": len(rs), "bias": float(err.mean()), "spread": float(err.std(ddof=1)),
+            "within": within, "covered": int(np.sum((lo <= truth) & (truth <= hi)))}
+
+
+def _format(c, name):
+    if c is None:
+        return " " * 34
+    scale, unit = (1000.0, "ms") if name.startswith("tau_") else (1.0, "")
+    within = f"{c['within']:>5}/{c['n']:<3}" if c["within"] is not None else " " * 9
+    return (f"{scale * c['bias']:>8.3g}{unit:<2}{scale * c['spread']:>7.3g}{unit:<2}{within}"
+            f"{c['covered']:>4}/{c['n']:<3}")
 
 
 def table(rows: list, out=sys.stdout) -> list:
     """Print the recovery table; returns the target failures."""
     failures = []
     for case in sorted({r["case"] for r in rows}):
-        rs = [r for r in rows if r["case"] == case and r["converged"] > 0]
+        rs = [r for r in rows if r["case"] == case]
         n = len(rs)
-        print(f"\n{case}: {n} realizations with a converged fit "
-              f"(of {sum(r['case'] == case for r in rows)})", file=out)
-        print(f"  {'parameter':<20}{'determined':>11}{'bias':>10}{'spread':>10}"
-              f"{'pred. sd':>10}{'within':>8}{'covered':>9}", file=out)
+        ok = sum(r["converged"] > 0 for r in rs)
+        ok_d = sum(r["determinable"]["converged"] > 0 for r in rs)
+        print(f"\n{case}: {n} realizations; converged fits: all free {ok}, "
+              f"determinable {ok_d}", file=out)
+        print(f"  {'':<20}{'':>13}{'':>10}{'-- all free ' + '-' * 22:>34}"
+              f"{'-- determinable ' + '-' * 18:>34}", file=out)
+        print(f"  {'parameter':<20}{'determined':>13}{'pred. sd':>10}"
+              + f"{'bias':>10}{'spread':>9}{'within':>9}{'covered':>8}" * 2, file=out)
         for name in rs[0]["truth"]:
-            truth = np.array([r["truth"][name] for r in rs])
-            est = np.array([r["estimate"][name] for r in rs])
-            lo, hi = np.array([r["interval_95"][name] for r in rs], dtype=float).T
-            covered = int(np.sum((lo <= truth) & (truth <= hi)))
             det = sum(name in r["determined"] for r in rs)
-            err = est - truth
-            if name.startswith("tau_"):
-                within = int(np.sum(np.abs(err) <= 0.005))
-                scale, unit = 1000.0, "ms"
-            elif name == "omega_c":
-                within = int(np.sum(np.abs(err) <= 0.05 * np.abs(truth)))
-                scale, unit = 1.0, ""
-            else:
-                within, scale, unit = None, 1.0, ""
             pred = np.median([r["predicted_std"][name] for r in rs])
-            cells = (f"{det:>7}/{n:<3}{scale * err.mean():>9.3g}{unit:<1}"
-                     f"{scale * err.std(ddof=1):>9.3g}{unit:<1}{scale * pred:>9.3g}{unit:<1}"
-                     + (f"{within:>5}/{n:<2}" if within is not None else " " * 8)
-                     + f"{covered:>6}/{n}")
-            print(f"  {name:<20}{cells}", file=out)
-            if name.startswith("tau_") and det >= 0.5 * n:
-                if within < 0.9 * n:
-                    failures.append(f"{case} {name}: within 5 ms in {within}/{n}")
-                if not 0.9 * n <= covered <= 0.98 * n:
-                    failures.append(f"{case} {name}: covered {covered}/{n}")
-            if name == "omega_c" and within < 0.9 * n:
-                failures.append(f"{case} omega_c: within 5 % in {within}/{n}")
+            scale, unit = (1000.0, "ms") if name.startswith("tau_") else (1.0, "")
+            full, chosen = _cells(rs, name), _cells(rs, name, "determinable")
+            print(f"  {name:<20}{det:>8}/{n:<4}{scale * pred:>8.3g}{unit:<2}"
+                  f"{_format(full, name)}{_format(chosen, name)}", file=out)
+            if not (name.startswith("tau_") or name == "omega_c"):
+                continue
+            if det >= 0.5 * n and name.startswith("tau_"):
+                c = chosen or full
+                if c["within"] < 0.9 * c["n"]:
+                    failures.append(f"{case} {name}: within 5 ms in {c['within']}/{c['n']}")
+                if not 0.9 * c["n"] <= c["covered"] <= 0.98 * c["n"]:
+                    failures.append(f"{case} {name}: covered {c['covered']}/{c['n']}")
+            elif det >= 0.5 * n:
+                if full["within"] < 0.9 * full["n"]:
+                    failures.append(f"{case} omega_c: within 5 % in {full['within']}/{full['n']}")
+            elif full["covered"] < 0.9 * full["n"]:
+                failures.append(f"{case} {name} (not determined): interval covers the truth "
+                                f"in {full['covered']}/{full['n']}")
     ratio = np.median([r["seconds"] / r["gains_only_seconds"] for r in rows])
-    print(f"\nstructural fit / gains-only fit, same data and run: median {ratio:.2f} "
+    print(f"\nstructural fit (all free) / gains-only fit, same data and run: median {ratio:.2f} "
           "(target <= 10)", file=out)
     if ratio > 10:
         failures.append(f"structural fit costs {ratio:.1f} gains-only fits")
@@ -185,6 +227,11 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "rows.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    other = [r for r in rows if r.get("code") != code_identity()]
+    if other:
+        print(f"{len(other)} stored realizations come from other code: set aside (move "
+              f"{path} away to start afresh)")
+        rows = [r for r in rows if r.get("code") == code_identity()]
     done = {(r["case"], r["seed"]) for r in rows}
     todo = [(c, s) for s in range(args.realizations) for c in args.cases.split(",")
             if (c, s) not in done]
@@ -193,11 +240,13 @@ def main() -> int:
     # The pool hides the parent's __main__ from its workers: they import this file by name.
     work = importlib.import_module(Path(__file__).stem).realization
     rows += run_realizations(work, todo, args.workers, path, (args.starts,))
-    mine = [r for r in rows if r["case"] in args.cases.split(",")]
+    mine = rows  # every case stored with this code: a run of some cases keeps the others' rows
     failures = table(mine)
     text_out = out / "table.txt"
     with open(text_out, "w") as fh:
         table(mine, fh)
+        print("\ntargets met" if not failures else "\ntargets missed:\n  "
+              + "\n  ".join(failures), file=fh)
     print("targets met" if not failures else "targets missed:\n  " + "\n  ".join(failures))
     return 0
 

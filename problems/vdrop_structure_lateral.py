@@ -33,7 +33,10 @@ Identifiability
     ``bikeopt identifiability problems/vdrop_structure_lateral.py`` says, before fitting, which
     of the twelve parameters the pulls determine. With a perfect internal model the torque
     channel's prediction error is zero whatever its delay, so ``tau_golgi`` is not
-    determined at all.
+    determined at all; with torque feedback the filter, ``K_Tdelta`` and the gains trade off
+    exactly (above), so none of them is either. ``tau_vestibular`` is, and ``tau_visual``
+    in part of the riders; ``tau_proprioceptive`` is known to about 10 ms only. The fit a user
+    makes next frees what is determinable: ``problem(delays="determinable")``.
 Solve
     IPOPT with exact derivatives: the gains-only multistart at the thesis's structure, then
     four starts of all twelve parameters from its best point (``FitSettings.structure_starts``).
@@ -45,6 +48,7 @@ Comparison
 
 from bikeopt.estimation import FitSettings, MeasuredSignals, fit_term
 from bikeopt.model.riders import vdrop
+from bikeopt.model.structure import MODALITIES
 from bikeopt.thesis.conditions import lateral_problem
 
 GRID = {"condition": ["haptics-on", "no-torque-feedback"], "speed": [2.8, 5.7]}
@@ -56,12 +60,29 @@ WIDE = {"K_phi": (-1000.0, 1000.0), "K_psi": (-1000.0, 1000.0)}
 bound that close would hide a bias (docs/estimators.md)."""
 
 
-def problem(condition="haptics-on", speed=2.8, dataset="default:lateral", rider="rider01"):
-    """Gains, modality delays and the neuromuscular filter of one rider at one speed."""
-    model = vdrop().with_bounds(**WIDE).with_free_delays().with_free_neuromuscular()
+DETERMINABLE = ("vestibular", "visual")
+"""The modalities whose delays lateral pulls determine, by the analysis at the truth of the
+recovery benchmark's riders (``results/structure/table.txt``); the proprioceptive delay (sd
+about 10 ms) and the Golgi delay (no information with a perfect internal model) are not."""
+
+
+def problem(condition="haptics-on", speed=2.8, dataset="default:lateral", rider="rider01",
+            delays="all"):
+    """Gains, sensory delays and the neuromuscular filter of one rider at one speed.
+
+    ``delays``: ``"all"`` (one per modality in 0-300 ms; without torque feedback all but the
+    Golgi delay), ``"determinable"`` (:data:`DETERMINABLE`; the proprioceptive and Golgi
+    delays held at the thesis's 25 ms) or a sequence of modalities.
+    """
+    only = None if delays == "all" else DETERMINABLE if delays == "determinable" else delays
+    if condition == "no-torque-feedback" and only is None:
+        # K_Tdelta = 0: the Golgi delay delays nothing.
+        only = tuple(m for m in MODALITIES if m != "golgi")
+    model = vdrop().with_bounds(**WIDE).with_free_delays(only=only).with_free_neuromuscular()
     data = MeasuredSignals(dataset=dataset, subset="train", condition="haptics-on", rider=rider)
     return lateral_problem(model, condition, speed, table="3.4", data=data, cost=STRUCTURE_COST,
-                           name=f"vdrop-structure/{condition}/{rider}/{speed:g}",
+                           name=f"vdrop-structure/{condition}/{rider}/{speed:g}"
+                                + ("" if delays == "all" else f"/delays-{delays}"),
                            description="VDROP gains, sensory delays and neuromuscular filter")
 
 
