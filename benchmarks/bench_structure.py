@@ -11,13 +11,13 @@ written, ``problems/vdrop_structure_lateral.py`` builds the problem on it, and t
    delays on a 25 ms scale so that "determined" means a predicted sd of at most 2.5 ms,
    ``bikeopt.estimation.structural.DELAY_SCALE``) says which parameters the pulls determine;
 2. the fit of everything (gains, four delays, filter; ``--starts`` gains-only starts, 2
-   structural starts) gives estimates and 95 % intervals (HAC sandwich; bounds where the
-   analysis at the estimate does not call a parameter determined): the check that what the
+   structural starts) gives estimates and 95 % intervals (noise-model covariance; bounds where
+   the analysis at the estimate does not call a parameter determined): the check that what the
    analysis calls undetermined comes with a wide interval that covers the truth;
 3. the fit a user makes after the analysis, ``delays="determinable"`` (the vestibular and
-   visual delays and the filter free, the proprioceptive delay free in its physiological range,
-   the Golgi delay held; 4 structural starts): the recovery of the determined delays and the
-   coverage of their intervals;
+   visual delays and the filter free, the proprioceptive and Golgi delays held at the thesis's
+   25 ms; 4 structural starts): the recovery of the determined delays and the coverage of
+   their intervals;
 4. the gains-only fit of the same data at the thesis's structure is timed alongside.
 
 Per case and parameter the table gives how often the analysis calls it determined, the bias and
