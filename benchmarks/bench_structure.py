@@ -149,17 +149,17 @@ def realization(case: str, seed: int, starts: int) -> list:
 
 def _cells(rs, name, fit=None):
     """Bias, spread, within and covered of one parameter over the rows (``fit``: a sub-fit)."""
-    rs = [r for r in rs if (r[fit] if fit else r)["converged"] > 0 and name in
-          (r[fit] if fit else r)["estimate"]]
-    if not rs:
+    pairs = [(r["truth"], r[fit] if fit else r) for r in rs]
+    pairs = [(t, f) for t, f in pairs if f["converged"] > 0 and name in f["estimate"]]
+    if not pairs:
         return None
-    truth = np.array([r["truth"][name] for r in rs])
-    est = np.array([(r[fit] if fit else r)["estimate"][name] for r in rs])
-    lo, hi = np.array([(r[fit] if fit else r)["interval_95"][name] for r in rs], dtype=float).T
+    truth = np.array([t[name] for t, _ in pairs])
+    est = np.array([f["estimate"][name] for _, f in pairs])
+    lo, hi = np.array([f["interval_95"][name] for _, f in pairs], dtype=float).T
     err = est - truth
     within = (int(np.sum(np.abs(err) <= 0.005)) if name.startswith("tau_") else
               int(np.sum(np.abs(err) <= 0.05 * np.abs(truth))) if name == "omega_c" else None)
-    return {"n": len(rs), "bias": float(err.mean()), "spread": float(err.std(ddof=1)),
+    return {"n": len(pairs), "bias": float(err.mean()), "spread": float(err.std(ddof=1)),
             "within": within, "covered": int(np.sum((lo <= truth) & (truth <= hi)))}
 
 
