@@ -36,7 +36,10 @@ Identifiability
     determined at all; with torque feedback the filter, ``K_Tdelta`` and the gains trade off
     exactly (above), so none of them is either. ``tau_vestibular`` is, and ``tau_visual``
     in part of the riders; ``tau_proprioceptive`` is known to about 10 ms only. The fit a user
-    makes next frees what is determinable: ``problem(delays="determinable")``.
+    makes next frees what is determinable, ``problem(delays="determinable")``, and holds the
+    rest within a stated range (:data:`HELD_RANGES`) that its intervals carry: a held delay
+    off the truth moves the free estimates by its cross-Hessian sensitivity
+    (:mod:`bikeopt.estimation.held`).
 Solve
     IPOPT with exact derivatives: the gains-only multistart at the thesis's structure, then
     four starts of all twelve parameters from its best point (``FitSettings.structure_starts``).
@@ -65,24 +68,36 @@ DETERMINABLE = ("vestibular", "visual")
 recovery benchmark's riders (``results/structure/table.txt``); the proprioceptive delay (sd
 about 10 ms) and the Golgi delay (no information with a perfect internal model) are not."""
 
+HELD_RANGES = {"proprioceptive": (0.020, 0.040), "golgi": (0.020, 0.040)}
+"""Ranges [s] the true delays of the modalities a ``"determinable"`` fit holds are assumed to
+lie in: spindle and tendon-organ reflexes of 20-40 ms, around the thesis's 25 ms (3.3.2) and
+the range of the synthetic riders (:data:`bikeopt.data.riderstructure.RANGES`). The intervals
+carry the range (:mod:`bikeopt.estimation.held`); with real riders, state your own."""
+
 
 def problem(condition="haptics-on", speed=2.8, dataset="default:lateral", rider="rider01",
-            delays="all"):
+            delays="all", held_at="middle"):
     """Gains, sensory delays and the neuromuscular filter of one rider at one speed.
 
     ``delays``: ``"all"`` (one per modality in 0-300 ms; without torque feedback all but the
-    Golgi delay), ``"determinable"`` (:data:`DETERMINABLE`; the proprioceptive and Golgi
-    delays held at the thesis's 25 ms) or a sequence of modalities.
+    Golgi delay), ``"determinable"`` (:data:`DETERMINABLE`; the others held, each within its
+    :data:`HELD_RANGES`, at the range's middle or, ``held_at="model"``, at the thesis's 25 ms)
+    or a sequence of modalities (the others fixed at the thesis's values).
     """
     only = None if delays == "all" else DETERMINABLE if delays == "determinable" else delays
     if condition == "no-torque-feedback" and only is None:
         # K_Tdelta = 0: the Golgi delay delays nothing.
         only = tuple(m for m in MODALITIES if m != "golgi")
     model = vdrop().with_bounds(**WIDE).with_free_delays(only=only).with_free_neuromuscular()
+    if delays == "determinable":
+        ranges = {m: r for m, r in HELD_RANGES.items()
+                  if m != "golgi" or condition != "no-torque-feedback"}
+        model = model.with_held_delays(ranges, at=held_at)
     data = MeasuredSignals(dataset=dataset, subset="train", condition="haptics-on", rider=rider)
     return lateral_problem(model, condition, speed, table="3.4", data=data, cost=STRUCTURE_COST,
                            name=f"vdrop-structure/{condition}/{rider}/{speed:g}"
-                                + ("" if delays == "all" else f"/delays-{delays}"),
+                                + ("" if delays == "all" else f"/delays-{delays}")
+                                + ("" if held_at == "middle" else f"/held-at-{held_at}"),
                            description="VDROP gains, sensory delays and neuromuscular filter")
 
 

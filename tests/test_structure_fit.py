@@ -25,7 +25,7 @@ from bikeopt.estimation import (
     fit,
     fit_term,
 )
-from bikeopt.estimation.assess import assess
+from bikeopt.estimation.assess import assess, profile_curves
 from bikeopt.estimation.cost import GrayBoxCost
 from bikeopt.estimation.structural import StructuralCost
 from bikeopt.model import riders
@@ -102,6 +102,21 @@ def test_torque_feedback_hides_the_filter_and_the_golgi_delay():
     sign = np.sign(weakest["K_deltadot"])
     assert sign * weakest["omega_c"] < 0 < sign * weakest["zeta"]
     assert abs(weakest["tau_visual"]) < 1e-3
+
+
+def test_a_determined_delay_has_its_profile_despite_the_filter_torque_family():
+    # The family makes the Hessian singular; the profile's calibration needs [H^-1]_ii of the
+    # delay, which does not load on the null space (a generalized inverse gives it).
+    problem, truth = _data(seconds=8.0)
+    cost, _ = problem.build()
+    theta = np.array([truth[n] for n in cost.free])
+    analysis = assess(cost, theta, noise="white", sigma=SIGMA, scale=cost.scales(theta))
+    assert np.isinf(analysis.std["omega_c"])  # the family is there
+    (curve,) = profile_curves(cost, theta, analysis, ["tau_vestibular"])
+    # Noise-free pulls: the cost is the expected cost, locally quadratic, so the calibrated
+    # profile interval is the Wald interval of the analysis.
+    np.testing.assert_allclose([curve.lower, curve.upper], curve.wald,
+                               atol=0.1 * (curve.wald[1] - curve.wald[0]))
 
 
 def test_noise_free_pulls_give_back_every_determined_parameter(tmp_path):

@@ -138,7 +138,6 @@ class NullSpace:
         return int(self.unit.size)
 
 
-
 def scales(names, theta, scale=None) -> np.ndarray:
     """The scales ``s_i`` of the scaled coordinates ``theta_i / s_i``.
 

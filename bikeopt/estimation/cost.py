@@ -340,7 +340,9 @@ class GrayBoxCost:
     def sensitivities(self, theta) -> list[np.ndarray]:
         """Exact ``d yhat / d theta`` of every term's channel, per run.
 
-        One loop run per free gain (:meth:`ClosedLoop.gain_sensitivities`).
+        One loop run per free parameter (:meth:`_compute_sensitivities`); the last point's are
+        kept, since a fit's intervals, sandwich and identifiability record all ask at the
+        estimate. Do not modify the arrays.
 
         Parameters
         ----------
@@ -351,6 +353,14 @@ class GrayBoxCost:
         list of ndarray, shape (N, n_terms, p)
             [channel unit per parameter unit], terms in the order of :attr:`terms`.
         """
+        key = tuple(np.asarray(theta, dtype=float))
+        cached = getattr(self, "_last_sensitivities", None)
+        if cached is None or cached[0] != key:
+            self._last_sensitivities = cached = (key, self._compute_sensitivities(theta))
+        return cached[1]
+
+    def _compute_sensitivities(self, theta) -> list[np.ndarray]:
+        """:meth:`sensitivities` without the cache: one loop run per free gain."""
         K = self.full_gains(theta)
         return [self.loop.gain_sensitivities(out, K, self._col)[:, :, self._idx]
                 for out in self._simulate(theta)]

@@ -8,7 +8,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation import intervals
+from bikeopt.estimation import held, intervals
 from bikeopt.estimation.assess import assess
 from bikeopt.estimation.correction import correct
 from bikeopt.estimation.cost import FitRun, GrayBoxCost
@@ -143,6 +143,9 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
             # reproduce its own estimate (a misspecified structure, or noise the replays lack).
             # The uncorrected intervals stand; the record says so ("applied": false).
             fix = None
+    if getattr(cost, "held", ()):
+        chosen = held.with_held(chosen, cost, theta, lower, upper, bound)
+        methods[f"{chosen.method}-held"] = chosen
     if bounded:
         chosen = undetermined_intervals(chosen, bounded, lower, upper, cost.free)
         methods[f"{chosen.method}-bounded"] = chosen

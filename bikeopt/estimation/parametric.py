@@ -42,6 +42,7 @@ from scipy import signal
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.noise import NoiseModel, input_noise_std
+from bikeopt.estimation.uncertainty import inverse
 
 BAND = (0.3, 0.7)
 """Band of the sensor-noise level, as fractions of the Nyquist frequency."""
@@ -224,8 +225,9 @@ def covariance(cost, theta, hessian, at_bound=None, meat=None):
         out = np.full((p, p), np.nan)
         if mask.any():
             idx = np.ix_(mask, mask)
-            Hi = np.linalg.inv(np.asarray(hessian)[idx])
-            c = Hi @ S[idx] @ Hi / cost.n_samples**2
+            Hi = inverse(np.asarray(hessian)[idx])
+            with np.errstate(invalid="ignore"):  # an exact null space: inf * 0
+                c = Hi @ S[idx] @ Hi / cost.n_samples**2
             out[idx] = 0.5 * (c + c.T)
         return out
 

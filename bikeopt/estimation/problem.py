@@ -260,6 +260,9 @@ class IdentificationProblem:
                  *([ "  also estimated: " + ", ".join(
                      f"{p.name} in [{p.lower:g}, {p.upper:g}] {p.unit}" for p in rider.structure)]
                    if rider.structure else []),
+                 *(["  held within a range (its intervals carry it): " + ", ".join(
+                     f"{p.name} in [{1000 * p.lower:g}, {1000 * p.upper:g}] ms"
+                     for p in rider.held)] if rider.held else []),
                  "  bounds: " + ", ".join(f"{g} in [{_b(lo)}, {_b(hi)}]"
                                           for g, lo, hi in rider.bounds if g in rider.free_gains),
                  f"  data: {self.data.describe()}",

@@ -24,11 +24,9 @@ interval is the bound and the result flags it (``lower_at_bound``, ``upper_at_bo
 parameter at its bound has no finite ``cov_ii`` in :mod:`bikeopt.estimation.uncertainty`;
 pass ``delta`` (or a covariance formed with the parameter kept) to profile it.
 
-Crossings are bracketed by steps of ``step sqrt(cov_ii)`` and located by Brent's method
-(:func:`scipy.optimize.brentq`). An inner solve that fails is retried once from the estimate;
-if it fails again that end is NaN and the failure is recorded: nothing raises out of
-:func:`profile_intervals`.
-"""
+Crossings are bracketed by steps of ``step sqrt(cov_ii)`` and located by Brent's method. An
+inner solve that fails is retried once from the estimate; if it fails again that end is NaN
+and the failure is recorded: nothing raises out of :func:`profile_intervals`."""
 
 from __future__ import annotations
 
@@ -40,6 +38,9 @@ from scipy.optimize import brentq
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.ipopt import Objective, solve
 from bikeopt.estimation.uncertainty import at_bounds
+
+SINGULAR_RCOND = 1e-10
+"""Singular values of the equilibrated Hessian below this fraction of the largest are zero."""
 
 INNER_OPTIONS = {"ipopt.mu_init": 1e-6}
 """Inner solves start next to their solution: a small initial barrier keeps them there."""
@@ -206,10 +207,7 @@ def _calibration(theta, lower, upper, index, cov, hessian, z, delta):
     bound[index] = False
     free = np.flatnonzero(~bound)
     H = np.asarray(hessian, dtype=float)[np.ix_(free, free)]
-    try:
-        hinv = float(np.linalg.inv(H)[list(free).index(index), list(free).index(index)])
-    except np.linalg.LinAlgError:
-        hinv = float("nan")
+    hinv = _inverse_diagonal(H, list(free).index(index))
     cii = float(cov[index, index])
     if delta is None:
         if not (np.isfinite(cii) and cii > 0):
@@ -222,6 +220,22 @@ def _calibration(theta, lower, upper, index, cov, hessian, z, delta):
     if np.isfinite(hinv) and hinv > 0:
         return float(delta), np.sqrt(2.0 * delta * hinv) / z, None
     return float(delta), np.nan, "no step unit: neither cov_ii nor [H^-1]_ii is positive"
+
+
+def _inverse_diagonal(H, k: int, rcond: float = SINGULAR_RCOND) -> float:
+    """``[H^-1]_kk``; for a singular ``H`` (an exact trade-off), that of a generalized inverse.
+
+    A parameter off the null space has ``p(v) - V_hat = (v - theta_k)^2 / (2 e_k' G e_k)`` for
+    any generalized inverse ``G``: here ``D^-1 (D^-1 H D^-1)^+ D^-1``, ``D = diag(sqrt|H_ii|)``.
+    """
+    d = np.sqrt(np.abs(np.diag(H)))
+    d[d == 0] = 1.0
+    Hs = H / np.outer(d, d)
+    if not np.all(np.isfinite(Hs)):
+        return float("nan")
+    if np.linalg.cond(Hs) < 1.0 / rcond:
+        return float(np.linalg.inv(H)[k, k])
+    return float(np.linalg.pinv(Hs, rcond=rcond, hermitian=True)[k, k] / d[k] ** 2)
 
 
 def _check(theta_hat, lower, upper, cov):

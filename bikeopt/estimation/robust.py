@@ -48,6 +48,7 @@ from bikeopt.estimation.longrun import (
     max_lag_for,
     select_bandwidth,
 )
+from bikeopt.estimation.uncertainty import inverse
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,9 +300,10 @@ def hac_covariance(scores, hessian, kernel: str = "qs", bandwidth="andrews",
         idx = np.ix_(free, free)
         om = long_run_covariance(runs_f, kernel, S)
         om0 = long_run_covariance(runs_f, kernel, 0.0)
-        Hi = np.linalg.inv(H[idx])
-        c = corr * Hi @ om @ Hi / n
-        c0 = corr * Hi @ om0 @ Hi / n
+        Hi = inverse(H[idx])
+        with np.errstate(invalid="ignore"):  # an exact null space: inf * 0
+            c = corr * Hi @ om @ Hi / n
+            c0 = corr * Hi @ om0 @ Hi / n
         cov[idx], omega[idx] = 0.5 * (c + c.T), om
         inflation[free] = np.diag(c) / np.diag(c0)
         try:

@@ -12,6 +12,8 @@ Hessian from one loop run per parameter. With an empty structure a problem build
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
@@ -20,6 +22,7 @@ from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.loop.extended import LoopDerivatives, LoopParameter
 from bikeopt.model.delays import DelaySet
 from bikeopt.model.neuromuscular import NeuromuscularParameters
+from bikeopt.model.structure import FreeParameter
 
 DELAY_SCALE = 0.025
 """Scale of a delay in the identifiability analysis [s]: with its threshold 0.1, a delay is
@@ -59,7 +62,7 @@ class StructuralCost(GrayBoxCost):
                                     "a perfect internal model for a fitted structure")
         self.plant, self.speed, self.dt = plant, float(speed), float(dt)
         self.rider, self.base_neuromuscular = rider, neuromuscular
-        self.structure = tuple(rider.structure)
+        self.structure, self.held = tuple(rider.structure), tuple(rider.held)
         self.windows = {c: p.upper for p in self.structure if p.kind == "delay"
                         for c in p.channels}
         self.state_inputs = any(p.kind == "neuromuscular" for p in self.structure)
@@ -74,9 +77,19 @@ class StructuralCost(GrayBoxCost):
                for p in self.structure])
         self._inputs = None  # the inputs depend on the delays: built with each loop
 
-    ipopt_defaults = {"ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
-                      "ipopt.acceptable_iter": 5, "ipopt.acceptable_obj_change_tol": 1e-10}
-    """IPOPT options of a structural fit, under :attr:`FitSettings.ipopt`."""
+    ipopt_defaults = {"ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-5,
+                      "ipopt.acceptable_iter": 5, "ipopt.acceptable_obj_change_tol": 1e-10,
+                      "ipopt.mu_init": 1e-8, "ipopt.max_iter": 500}
+    """IPOPT options of a structural fit, under :attr:`FitSettings.ipopt`.
+
+    The starts begin at the gains-only optimum (:func:`structure_starts`): the gains-only
+    barrier of 1e-3, which outweighs ``V_N`` (about 1e-4), would centre the delays between
+    their bounds and send them into other minima (3 of 4 starts of one rider ended at a cost
+    2.8 times the best), so it starts at 1e-8. Where the data leave a direction nearly free
+    (the filter-torque family of a rider with torque feedback, a delay without information)
+    IPOPT crawls along it with a dual infeasibility of 1e-6 to 1e-5 while ``V_N`` changes by
+    1e-11 per iteration; the acceptable stop (five iterations with the NLP error below 1e-5
+    and ``V_N`` changing by less than 1e-10) ends there at the same delays (docs/structure.md)."""
 
     @property
     def variable_scale(self) -> np.ndarray:
@@ -133,6 +146,27 @@ class StructuralCost(GrayBoxCost):
         """
         return StructuralCost(self.plant, self.speed, self.rider, self.base_neuromuscular,
                               self.dt, runs, self.terms if terms is None else terms)
+
+    def held_values(self) -> np.ndarray:
+        """The values the held parameters are held at (:attr:`held`) [s]."""
+        delays = self.rider.delays.as_dict()
+        return np.array([delays[p.channels[0]] for p in self.held])
+
+    def with_held_free(self) -> StructuralCost:
+        """This cost with its held parameters freed after the others, bounded by their ranges.
+
+        Its Hessian at ``[theta, held_values()]`` holds the cross-derivatives a held
+        parameter's interval needs (:mod:`bikeopt.estimation.held`).
+
+        Returns
+        -------
+        StructuralCost
+        """
+        freed = tuple(FreeParameter(p.name, p.kind, p.channels, p.lower, p.upper, p.lower,
+                                    p.upper) for p in self.held)
+        rider = replace(self.rider, structure=self.structure + freed, held=())
+        return StructuralCost(self.plant, self.speed, rider, self.base_neuromuscular, self.dt,
+                              self.runs, self.terms)
 
     # -- the parameter vector -------------------------------------------------------------------
     def full_gains(self, theta) -> np.ndarray:
@@ -295,7 +329,7 @@ class StructuralCost(GrayBoxCost):
             return np.full((n, n), np.nan)
         return sum(H for _, H, _ in parts)
 
-    def sensitivities(self, theta) -> list[np.ndarray]:
+    def _compute_sensitivities(self, theta) -> list[np.ndarray]:
         """Exact ``d yhat / d theta`` over gains and structure, per run (one run per parameter).
 
         Parameters

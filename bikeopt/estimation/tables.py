@@ -52,17 +52,20 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
     for speed, rider in sorted(by):
         lead = [f"{speed:g}"] + ([rider] if riders else [])
         for g in gains:
-            row = list(lead) + [g]
+            # A delay is fitted in s; a table of delays in s with two decimals hides them.
+            ms = any(getattr(r, "units", {}).get(g) == "s" for r in by[speed, rider].values())
+            row = list(lead) + [f"{g} [ms]" if ms else g]
+            k = (1e3, 1) if ms else (1.0, 2)
             for c in conditions:
                 r = by[speed, rider].get(c)
                 if r is None or g not in r.estimates:
                     row += ["-"] * width
                     continue
                 lo, hi = r.interval_95.get(g, (None, None))
-                row.append(_fmt(r.estimates[g]))
+                row.append(_fmt(r.estimates[g], *k))
                 if corrected:
-                    row.append(_fmt((r.estimate_corrected or {}).get(g)))
-                row += [_fmt(lo), _fmt(hi), _fmt(r.cv_thesis.get(g), 1e4)]
+                    row.append(_fmt((r.estimate_corrected or {}).get(g), *k))
+                row += [_fmt(lo, *k), _fmt(hi, *k), _fmt(r.cv_thesis.get(g), 1e4)]
             rows.append(row)
         for ch in ("phi", "delta", "psi"):
             row = list(lead) + [f"VAF_{ch} [%]"]

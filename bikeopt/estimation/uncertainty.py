@@ -90,6 +90,36 @@ def std_of(cov) -> np.ndarray:
     return np.sqrt(np.where(d >= 0, d, np.nan))
 
 
+def inverse(H, rtol: float = 1e-12) -> np.ndarray:
+    """``H^-1``; for an exactly singular ``H``, infinite where the null space loads.
+
+    ``numpy.linalg.inv`` raises on an exactly singular Hessian (an exact trade-off fitted on
+    little data). Then the pseudo-inverse of the equilibrated ``H`` (eigenvalues below
+    ``rtol`` of the largest dropped) serves the rest, and every row and column of a parameter
+    on the null space is infinite: the data do not determine it.
+
+    Parameters
+    ----------
+    H : ndarray, shape (p, p)
+    rtol : float
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+    """
+    try:
+        return np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        d = np.sqrt(np.abs(np.diag(H)))
+        d[d == 0] = 1.0
+        w, V = np.linalg.eigh(0.5 * (H + H.T) / np.outer(d, d))
+        keep = w > rtol * max(w.max(), 0.0)
+        out = (V[:, keep] / w[keep]) @ V[:, keep].T / np.outer(d, d)
+        null = np.abs(V[:, ~keep]).max(axis=1, initial=0.0) > np.sqrt(rtol)
+        out[null, :] = out[:, null] = np.inf
+        return out
+
+
 def at_bounds(theta, lower, upper, rtol=1e-6, atol=1e-8) -> np.ndarray:
     """Which parameters sit at (or within tolerance of) a bound.
 
@@ -146,9 +176,10 @@ def covariances(names, theta, value: float, hessian, n_residuals: int, lower=Non
     if free.any():
         Hr = H[np.ix_(free, free)]
         cond = float(np.linalg.cond(Hr))
-        inv[np.ix_(free, free)] = np.linalg.inv(Hr)
-    return Uncertainty(names=tuple(names), theta=theta, thesis_cov=value * inv,
-                       asymptotic_cov=2.0 * value / (n_residuals - p) * inv,
+        inv[np.ix_(free, free)] = inverse(Hr)
+    with np.errstate(invalid="ignore"):
+        thesis, white = value * inv, 2.0 * value / (n_residuals - p) * inv
+    return Uncertainty(names=tuple(names), theta=theta, thesis_cov=thesis, asymptotic_cov=white,
                        at_bound=tuple(n for n, b in zip(names, bound, strict=True) if b),
                        hessian_condition=cond)
 

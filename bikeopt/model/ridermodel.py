@@ -15,12 +15,9 @@ import numpy as np
 from bikeopt.errors import BikeoptInputError, require_finite
 from bikeopt.model.bicycle import BicycleModel
 from bikeopt.model.delays import DelaySet
-from bikeopt.model.structure import (
-    FreeParameter,
-    check_structure,
-    free_delays,
-    free_neuromuscular,
-)
+from bikeopt.model.held import HeldParameter, check_held
+from bikeopt.model.structure import FreeParameter, check_structure
+from bikeopt.model.structured import StructureOptions
 
 KINDS = ("zero-delay", "variable-delay", "vdrop", "dop", "cocontraction")
 
@@ -31,7 +28,7 @@ GAIN_UNITS = {"K_phidot": _RATE, "K_deltadot": _RATE, "K_phi": _ANGLE, "K_delta"
 
 
 @dataclass(frozen=True)
-class RiderModel:
+class RiderModel(StructureOptions):
     """A rider control model.
 
     Attributes
@@ -56,6 +53,9 @@ class RiderModel:
     structure : tuple of FreeParameter
         Delays and neuromuscular parameters estimated with the gains
         (:mod:`bikeopt.model.structure`); empty: the thesis's fixed structure.
+    held : tuple of HeldParameter
+        Delays a structural fit holds at :attr:`delays` while their truth lies in a range
+        (:mod:`bikeopt.model.held`); the intervals carry the range.
     """
 
     kind: str
@@ -67,59 +67,18 @@ class RiderModel:
     start_box: tuple = ()
     internal_model: BicycleModel | None = field(default=None, compare=False)
     structure: tuple = ()
+    held: tuple = ()
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise BikeoptInputError("model", self.kind, f"one of {KINDS}")
         check_structure(self.structure, self.kind, self.delays.as_dict())
+        check_held(self.held, self.structure, self.kind, self.delays.as_dict())
 
     @property
     def parameter_names(self) -> tuple:
         """Names of everything a fit estimates: the free gains, then :attr:`structure`."""
         return self.free_gains + tuple(p.name for p in self.structure)
-
-    def with_free_delays(self, grouping: str = "modality", bounds=None, start_box=None,
-                         only=None) -> RiderModel:
-        """This model with its sensory delays estimated (docs/structure.md).
-
-        Parameters
-        ----------
-        grouping : {"modality", "channel"}
-            One delay per sensory modality (:data:`bikeopt.model.structure.MODALITIES`) or
-            per channel. The channels of a group must have equal delays now.
-        bounds : tuple or dict, optional
-            ``(lower, upper)`` [s] for all groups or per group (default 0-0.3 s).
-        start_box : dict, optional
-            Per group ``(low, high)`` [s].
-        only : sequence of str, optional
-            Free only these groups (e.g. ``["visual"]``).
-
-        Returns
-        -------
-        RiderModel
-        """
-        if self.kind == "zero-delay":
-            raise BikeoptInputError("model", self.kind, "a model with delays")
-        new = free_delays(self.channels, grouping, bounds, start_box, only)
-        kept = tuple(p for p in self.structure if p.kind != "delay")
-        return replace(self, structure=tuple(new) + kept)
-
-    def with_free_neuromuscular(self, names=("omega_c", "zeta"), bounds=None, start_box=None
-                                ) -> RiderModel:
-        """This model with neuromuscular parameters estimated.
-
-        Parameters
-        ----------
-        names : sequence of {"omega_c", "zeta"}
-        bounds, start_box : dict of str -> (float, float), optional
-            Per name, [rad/s] for ``omega_c`` and [-] for ``zeta``.
-
-        Returns
-        -------
-        RiderModel
-        """
-        kept = tuple(p for p in self.structure if p.kind != "neuromuscular")
-        return replace(self, structure=kept + free_neuromuscular(names, bounds, start_box))
 
     @property
     def predictor(self) -> str | None:
@@ -173,9 +132,9 @@ class RiderModel:
         return next((lo, hi) for n, lo, hi in self.start_box if n == name)
 
     def units(self) -> dict:
-        """Unit of every gain and of every parameter of :attr:`structure`."""
+        """Unit of every gain and of every parameter of :attr:`structure` and :attr:`held`."""
         return {**{g: GAIN_UNITS[g] for g in self.gain_names},
-                **{p.name: p.unit for p in self.structure}}
+                **{p.name: p.unit for p in self.structure + self.held}}
 
     def without(self, *names: str) -> RiderModel:
         """This model with the pathways of ``names`` removed (gains fixed at 0).
@@ -257,12 +216,7 @@ class RiderModel:
         """
         box = {n: (lo, hi) for n, lo, hi in self.start_box}
         for name, value in boxes.items():
-            self._check_name(name)
-            try:
-                lo, hi = (float(v) for v in value)
-            except (TypeError, ValueError):
-                raise BikeoptInputError(f"start box of {name}", value, "a pair (low, high)",
-                                        f"{self.kind} model") from None
+            lo, hi = self._pair(f"start box of {name}", name, value, "(low, high)")
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise BikeoptInputError(f"start box of {name}", (lo, hi),
                                         "finite bounds with low < high", f"{self.kind} model")
@@ -288,12 +242,7 @@ class RiderModel:
         """
         new = {n: (lo, hi) for n, lo, hi in self.bounds}
         for name, value in bounds.items():
-            self._check_name(name)
-            try:
-                lo, hi = (float(v) for v in value)
-            except (TypeError, ValueError):
-                raise BikeoptInputError(f"bounds of {name}", value, "a pair (lower, upper)",
-                                        f"{self.kind} model") from None
+            lo, hi = self._pair(f"bounds of {name}", name, value, "(lower, upper)")
             if not lo < hi:
                 raise BikeoptInputError(f"bounds of {name}", (lo, hi), "lower < upper",
                                         f"{self.kind} model")
@@ -318,7 +267,7 @@ class RiderModel:
                 "internal_model": (None if self.internal_model is None
                                    else self.internal_model.to_dict()),
                 **({"structure": [p.to_dict() for p in self.structure]} if self.structure
-                   else {})}
+                   else {}), **({"held": [p.to_dict() for p in self.held]} if self.held else {})}
 
     @classmethod
     def from_dict(cls, data: dict) -> RiderModel:
@@ -343,7 +292,17 @@ class RiderModel:
                    start_box=tuple((n, lo, hi) for n, (lo, hi) in data["start_box"].items()),
                    internal_model=None if internal is None else BicycleModel.from_dict(internal),
                    structure=tuple(FreeParameter.from_dict(p)
-                                   for p in data.get("structure", ())))
+                                   for p in data.get("structure", ())),
+                   held=tuple(HeldParameter.from_dict(p) for p in data.get("held", ())))
+
+    def _pair(self, field_name: str, gain: str, value, expected: str) -> tuple:
+        self._check_name(gain)
+        try:
+            lo, hi = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise BikeoptInputError(field_name, value, f"a pair {expected}",
+                                    f"{self.kind} model") from None
+        return lo, hi
 
     def _check_name(self, name: str) -> None:
         if name not in self.gain_names:
