@@ -15,14 +15,18 @@ written, ``problems/vdrop_structure_lateral.py`` builds the problem on it, and t
    the analysis at the estimate does not call a parameter determined): the check that what the
    analysis calls undetermined comes with a wide interval that covers the truth;
 3. the fit a user makes after the analysis, ``delays="determinable"`` (the vestibular and
-   visual delays and the filter free, the proprioceptive and Golgi delays held at the thesis's
-   25 ms; 4 structural starts): the recovery of the determined delays and the coverage of
-   their intervals;
+   visual delays and the filter free; the proprioceptive and Golgi delays held at 30 ms, the
+   middle of the 20-40 ms range the problem file assumes and the riders are drawn from, and
+   their range carried into the intervals, :mod:`bikeopt.estimation.held`; 4 structural
+   starts): the recovery of the determined delays and the coverage of their intervals;
 4. the gains-only fit of the same data at the thesis's structure is timed alongside.
 
 Per case and parameter the table gives how often the analysis calls it determined, the bias and
 spread of the estimates, how often a delay lands within 5 ms of the truth (``omega_c``: within
-5 %), and the coverage of the intervals, for both fits. Targets (issue 15): for every delay the
+5 %), the coverage of the intervals, and their calibration, for both fits: the standard
+deviation of ``z = (truth - middle) / (half-width / 1.96)`` over the intervals that are not the
+parameter's bounds (1 for honest intervals; its 95 % range for ``n`` of them is about
+``1 +- 1.96 / sqrt(2 (n - 1))``). Targets (issue 15): for every delay the
 analysis determines in most realizations, within 5 ms in at least 90 % and coverage 90-98 %
 (determinable fit); for the others an interval covering the truth in at least 90 % (full fit);
 ``omega_c`` within 5 % where determined, else covered; a full structural fit at most 10
@@ -127,9 +131,9 @@ def realization(case: str, seed: int, starts: int) -> list:
         full = fit(problem, FitSettings(starts=starts, seed=seed, structure_starts=2),
                    products=products)
         structural = time.perf_counter() - t0
-        structure = load_problem_file(PROBLEM).factory(
-            condition=condition, speed=speed, delays="determinable").rider.structure
-        chosen = problem.with_changes(rider=replace(problem.rider, structure=structure))
+        # The rider model of the determinable problem: delays freed, held and their ranges.
+        chosen = problem.with_changes(rider=load_problem_file(PROBLEM).factory(
+            condition=condition, speed=speed, delays="determinable").rider)
         determinable = fit(chosen, FitSettings(starts=starts, seed=seed, structure_starts=4),
                            products=products)
         gains_only = problem.with_changes(rider=replace(problem.rider, structure=()))
@@ -159,17 +163,32 @@ def _cells(rs, name, fit=None):
     err = est - truth
     within = (int(np.sum(np.abs(err) <= 0.005)) if name.startswith("tau_") else
               int(np.sum(np.abs(err) <= 0.05 * np.abs(truth))) if name == "omega_c" else None)
+    # Calibration: the truth's distance from the interval's middle in units of its half-width
+    # / 1.96, over the intervals that are not a parameter's bounds; sd 1 for honest intervals.
+    narrow = np.isfinite(lo) & np.isfinite(hi) & ((hi - lo) < 0.5 * _bound_width(name))
+    a, b = lo[narrow], hi[narrow]
+    z = (truth[narrow] - 0.5 * (a + b)) / (0.5 * (b - a) / 1.959964)
     return {"n": len(pairs), "bias": float(err.mean()), "spread": float(err.std(ddof=1)),
-            "within": within, "covered": int(np.sum((lo <= truth) & (truth <= hi)))}
+            "within": within, "covered": int(np.sum((lo <= truth) & (truth <= hi))),
+            "z_sd": float(z.std(ddof=1)) if z.size > 2 else float("nan"), "n_z": int(z.size)}
+
+
+def _bound_width(name):
+    """Width of the bounds a structural parameter's interval is set to where it is not
+    determined (the problem file's); 0 for a gain: the calibration is of the structure."""
+    if name.startswith("tau_"):
+        return 0.3
+    return {"omega_c": 2 * np.pi * 9.5, "zeta": 2.9}.get(name, 0.0)
 
 
 def _format(c, name):
     if c is None:
-        return " " * 34
+        return " " * 46
     scale, unit = (1000.0, "ms") if name.startswith("tau_") else (1.0, "")
     within = f"{c['within']:>5}/{c['n']:<3}" if c["within"] is not None else " " * 9
+    z = f"{c['z_sd']:>6.2f} ({c['n_z']:>2})" if c["n_z"] > 2 else " " * 12
     return (f"{scale * c['bias']:>8.3g}{unit:<2}{scale * c['spread']:>7.3g}{unit:<2}{within}"
-            f"{c['covered']:>4}/{c['n']:<3}")
+            f"{c['covered']:>4}/{c['n']:<3}{z}")
 
 
 def table(rows: list, out=sys.stdout) -> list:
@@ -182,10 +201,11 @@ def table(rows: list, out=sys.stdout) -> list:
         ok_d = sum(r["determinable"]["converged"] > 0 for r in rs)
         print(f"\n{case}: {n} realizations; converged fits: all free {ok}, "
               f"determinable {ok_d}", file=out)
-        print(f"  {'':<20}{'':>13}{'':>10}{'-- all free ' + '-' * 22:>34}"
-              f"{'-- determinable ' + '-' * 18:>34}", file=out)
+        print(f"  {'':<20}{'':>13}{'':>10}{'-- all free ' + '-' * 34:>46}"
+              f"{'-- determinable ' + '-' * 30:>46}", file=out)
         print(f"  {'parameter':<20}{'determined':>13}{'pred. sd':>10}"
-              + f"{'bias':>10}{'spread':>9}{'within':>9}{'covered':>8}" * 2, file=out)
+              + f"{'bias':>10}{'spread':>9}{'within':>9}{'covered':>8}{'z sd (n)':>12}" * 2,
+              file=out)
         for name in rs[0]["truth"]:
             det = sum(name in r["determined"] for r in rs)
             pred = np.median([r["predicted_std"][name] for r in rs])

@@ -39,7 +39,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--speed", type=float, default=2.8)
     ap.add_argument("--half-width", type=float, default=0.03, help="[s] around the estimate "
-                    "for a delay the analysis leaves free (others: 4 predicted sd, >= 5 ms)")
+                    "for a delay the analysis leaves free (others: 8 predicted sd, >= 10 ms)")
     ap.add_argument("--points", type=int, default=13)
     ap.add_argument("--out", default="docs/figures/delay_profiles.png")
     args = ap.parse_args()
@@ -57,8 +57,9 @@ def main() -> int:
     for name in DELAYS:
         i = cost.free.index(name)
         sd = result.diagnostics["identifiability"]["std"].get(name)
+        # Wide enough that a determined delay's profile crosses 3.84 on both sides.
         half = args.half_width if sd is None or not np.isfinite(sd) or sd > 0.025 else max(
-            4.0 * sd, 0.005)
+            8.0 * sd, 0.010)
         grid = np.clip(theta[i] + np.linspace(-half, half, args.points), lower[i], upper[i])
         values, costs = profile_values(cost, theta, lower, upper, i, np.unique(grid))
         deviance = n_eff * (costs - v_hat) / v_hat

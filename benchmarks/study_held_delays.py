@@ -5,11 +5,14 @@ them, ``bikeopt.data.riderstructure``), many noise realizations of one 60 s run 
 at the generator's default noise (white remnant of ``remnant_std`` on the 5 ms grid, sensor noise
 of ``SENSOR_STD``), each fitted with ``problems/vdrop_structure_lateral.py``'s
 ``delays="determinable"`` (vestibular and visual delays and the filter free). The proprioceptive
-and Golgi delays are held at the rider's true values (``--held truth``) or at the thesis's
-25 ms (``--held thesis``, as a user must). Printed per fitted delay: the mean and spread of the
-estimates against the median parametric and HAC-sandwich standard deviations of the fits.
+and Golgi delays are held at the rider's true values (``--held truth``, no range), or as a user
+must hold them, within the problem's 20-40 ms range at its middle (``--held middle``) or at the
+thesis's 25 ms (``--held thesis``). Printed per fitted delay: the mean and spread of the
+estimates against the median parametric and HAC-sandwich standard deviations of the fits (for
+a held range, the noise's share: one rider's held offset is the same in every realization, so
+the range's share is checked across riders, by ``bench_structure.py``).
 
-Run: python benchmarks/study_held_delays.py [--speed 2.8] [--runs 16] [--held truth|thesis]
+Run: python benchmarks/study_held_delays.py [--speed 2.8] [--runs 16] [--held truth|middle|thesis]
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=2.8)
     ap.add_argument("--runs", type=int, default=16)
-    ap.add_argument("--held", choices=("truth", "thesis"), default="truth")
+    ap.add_argument("--held", choices=("truth", "middle", "thesis"), default="truth")
     ap.add_argument("--seed", type=int, default=123)
     args = ap.parse_args()
     make = load_problem_file(PROBLEM).factory
@@ -51,7 +54,8 @@ def main() -> int:
     rider, nm, drawn = riderstructure.draw(rng, problem.rider)
     print("rider: " + ", ".join(f"{k} {v:.5g}" for k, v in drawn.items()))
     truth_loop = replace(problem, rider=replace(rider, structure=()), neuromuscular=nm).loop()
-    chosen = make(speed=args.speed, delays="determinable")
+    chosen = make(speed=args.speed, delays="determinable",
+                  held_at="model" if args.held == "thesis" else "middle")
     if args.held == "truth":
         chosen = chosen.with_changes(rider=replace(rider, structure=chosen.rider.structure))
     n = int(round(settings.duration / problem.dt))
