@@ -67,6 +67,7 @@ from bikeopt.data.truth import truth_gains, truth_structure  # noqa: E402
 from bikeopt.estimation import FitRun, FitSettings, GivenRuns, fit  # noqa: E402
 from bikeopt.estimation.assess import assess  # noqa: E402
 from bikeopt.estimation.problemfile import load_problem_file  # noqa: E402
+from bikeopt.model.structure import DELAY_BOUNDS, NEUROMUSCULAR_BOUNDS  # noqa: E402
 from bikeopt.thesis.published import lateral_gains  # noqa: E402
 
 CASES = {"vdrop-2.8": ("haptics-on", 2.8), "vdrop-5.7": ("haptics-on", 5.7),
@@ -175,10 +176,11 @@ def _cells(rs, name, fit=None):
 
 def _bound_width(name):
     """Width of the bounds a structural parameter's interval is set to where it is not
-    determined (the problem file's); 0 for a gain: the calibration is of the structure."""
-    if name.startswith("tau_"):
-        return 0.3
-    return {"omega_c": 2 * np.pi * 9.5, "zeta": 2.9}.get(name, 0.0)
+    determined (the problem file's defaults); 0 for a gain: the calibration is of the
+    structure."""
+    lo, hi = (DELAY_BOUNDS if name.startswith("tau_")
+              else NEUROMUSCULAR_BOUNDS.get(name, (0.0, 0.0)))
+    return hi - lo
 
 
 def _format(c, name):

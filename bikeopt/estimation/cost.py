@@ -64,6 +64,9 @@ class GrayBoxCost:
         rider model's fixed values.
     """
 
+    held: tuple = ()
+    """Parameters held within a range (a structural cost's; none for gains)."""
+
     def __init__(self, loop: ClosedLoop, runs, terms, free):
         self.loop, self.runs, self.terms = loop, tuple(runs), tuple(terms)
         self.free = tuple(free)

@@ -143,7 +143,7 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
             # reproduce its own estimate (a misspecified structure, or noise the replays lack).
             # The uncorrected intervals stand; the record says so ("applied": false).
             fix = None
-    if getattr(cost, "held", ()):
+    if cost.held:
         chosen = held.with_held(chosen, cost, theta, lower, upper, bound)
         methods[f"{chosen.method}-held"] = chosen
     if bounded:

@@ -28,6 +28,7 @@ from scipy.optimize import brentq
 from scipy.special import ndtr
 from scipy.stats import qmc
 
+from bikeopt.estimation.intervals import _correlation
 from bikeopt.estimation.uncertainty import inverse
 
 SOBOL_POINTS_LOG2 = 14
@@ -136,9 +137,7 @@ def with_held(out, cost, theta, lower, upper, at_bound):
     if out.cov is not None:
         with np.errstate(invalid="ignore"):
             cov = out.cov + (A * var_u) @ A.T
-        d = np.sqrt(np.diag(cov))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            corr = cov / np.outer(d, d)
+        corr = _correlation(cov)
     held = {p.name: {"value": float(v), "range": [p.lower, p.upper],
                      "sensitivity": dict(zip(names, map(float, A[:, j]), strict=True))}
             for j, (p, v) in enumerate(zip(cost.held, h0, strict=True))}

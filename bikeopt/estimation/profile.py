@@ -36,6 +36,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.combinations import pseudo_covariance
 from bikeopt.estimation.ipopt import Objective, solve
 from bikeopt.estimation.uncertainty import at_bounds
 
@@ -223,11 +224,9 @@ def _calibration(theta, lower, upper, index, cov, hessian, z, delta):
 
 
 def _inverse_diagonal(H, k: int, rcond: float = SINGULAR_RCOND) -> float:
-    """``[H^-1]_kk``; for a singular ``H`` (an exact trade-off), that of a generalized inverse.
-
-    A parameter off the null space has ``p(v) - V_hat = (v - theta_k)^2 / (2 e_k' G e_k)`` for
-    any generalized inverse ``G``: here ``D^-1 (D^-1 H D^-1)^+ D^-1``, ``D = diag(sqrt|H_ii|)``.
-    """
+    """``[H^-1]_kk``; for a singular ``H`` (an exact trade-off), that of a generalized inverse
+    ``G`` (:func:`~bikeopt.estimation.combinations.pseudo_covariance`): a parameter off the
+    null space has ``p(v) - V_hat = (v - theta_k)^2 / (2 e_k' G e_k)`` for any ``G``."""
     d = np.sqrt(np.abs(np.diag(H)))
     d[d == 0] = 1.0
     Hs = H / np.outer(d, d)
@@ -235,7 +234,7 @@ def _inverse_diagonal(H, k: int, rcond: float = SINGULAR_RCOND) -> float:
         return float("nan")
     if np.linalg.cond(Hs) < 1.0 / rcond:
         return float(np.linalg.inv(H)[k, k])
-    return float(np.linalg.pinv(Hs, rcond=rcond, hermitian=True)[k, k] / d[k] ** 2)
+    return float(pseudo_covariance(H, rcond)[0][k, k])
 
 
 def _check(theta_hat, lower, upper, cov):
