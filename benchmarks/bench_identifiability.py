@@ -48,6 +48,7 @@ from bikeopt.estimation.identifiability import best_combination
 from bikeopt.estimation.multistart import bounds, run_start
 from bikeopt.estimation.result import FitResult
 from bikeopt.model.riders import cocontraction
+from bikeopt.portable import portable_path
 from bikeopt.thesis.conditions import steering_problem
 from bikeopt.thesis.identifiability_section import (
     STIFFNESS,
@@ -210,7 +211,7 @@ def load_fits(folders):
 
 
 def recovery_part(folders):
-    print("== recovery: fits in", ", ".join(map(str, folders)), "==")
+    print("== recovery: fits in", ", ".join(portable_path(f) for f in folders), "==")
     fits, truths = load_fits(folders)
     t0 = time.perf_counter()
     lines = identifiability_section(fits, truths)

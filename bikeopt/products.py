@@ -122,6 +122,32 @@ _MEMO: dict = {}
 _MEMO_DIRTY: set = set()
 
 
+def remembered(key: str, compute):
+    """A JSON value remembered across processes under ``key`` in the memo of file hashes.
+
+    For facts derived from a file's content that are costly to compute again (a run file's
+    fingerprint, keyed by its SHA-256): computed once, kept in ``<cache>/products/hashes.json``
+    when :func:`save_hash_memo` runs next.
+
+    Parameters
+    ----------
+    key : str
+        Unique key, with a prefix naming what it is (``fingerprint|<sha256>``).
+    compute : callable
+        ``compute()`` returns the JSON-serialisable value.
+
+    Returns
+    -------
+    object
+        The remembered value, as JSON reads it back.
+    """
+    memo = _memo()
+    if key not in memo:
+        memo[key] = json.loads(json.dumps(compute()))
+        _MEMO_DIRTY.add(key)
+    return memo[key]
+
+
 def _memo_path() -> Path:
     return cache_root() / "products" / "hashes.json"
 

@@ -63,6 +63,30 @@ def single_blas_thread(environ: dict | None = None) -> dict:
     return env
 
 
+def blas_kernels() -> str:
+    """The BLAS libraries loaded in this process and the CPU kernel each dispatches to.
+
+    Floating-point results depend on the kernel (:mod:`bikeopt.data.fingerprint`), so results
+    record it. Read with threadpoolctl, after NumPy and SciPy are imported (their OpenBLAS
+    libraries load with them; ``OPENBLAS_CORETYPE`` chooses the kernel).
+
+    Returns
+    -------
+    str
+        E.g. ``openblas 0.3.30 Haswell, openblas 0.3.31.188.0 Haswell`` (sorted), or
+        ``unknown`` where threadpoolctl cannot tell.
+    """
+    try:
+        from threadpoolctl import threadpool_info
+
+        found = sorted(f"{i.get('internal_api', '?')} {i.get('version') or '?'} "
+                       f"{i.get('architecture') or '?'}" for i in threadpool_info()
+                       if i.get("user_api") == "blas")
+    except Exception:  # a diagnostic: never fail a fit over it
+        return "unknown"
+    return ", ".join(found) or "unknown"
+
+
 def available_cores() -> int:
     """Cores this process may run on (its CPU affinity where the system reports it)."""
     try:

@@ -7,6 +7,7 @@ uninterrupted local run, compared through each result's checksum of its determin
 (estimates, costs, CVs, VAFs, every start) and through the estimates themselves.
 """
 
+import dataclasses
 import io
 import json
 import os
@@ -275,10 +276,10 @@ def test_a_result_fitted_to_other_data_is_out_of_date(data, reference):
     task = expand(load_problem_file(write_problem(reference["out"].parent / "tiny.py", data)),
                   figure=False)[0]
     store = TaskStore(reference["out"])
-    current = task.problem.data.prepare().dataset
+    current = task.problem.data.prepare()
     assert store.check(task, current).state == "done"
-    # Another dataset content has another digest.
-    check = store.check(task, "0" * 64)
+    # Another dataset has another identity.
+    check = store.check(task, dataclasses.replace(current, dataset="0" * 64))
     assert check.state == "changed" and "other data" in check.reason
 
 

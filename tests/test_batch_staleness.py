@@ -4,7 +4,6 @@ earlier run (review of the batch layer)."""
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import shutil
@@ -19,6 +18,7 @@ from bikeopt.batch import ExecutorSpec, expand, run_batch
 from bikeopt.cli.main import main
 from bikeopt.data import synthetic
 from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.nonparametric import FirResults
 from bikeopt.runtime import code_identity, source_digest
 
 TASK = "zero-delay_haptics-on_3.6"
@@ -107,8 +107,8 @@ def test_a_fit_of_recomputed_fir_results_is_refit_on_resume(dataset, tmp_path, m
     first = json.loads(path.read_text())
     # Stored absolute, so the fit can be resumed or bootstrapped from any folder.
     assert first["problem"]["data"]["fir"] == str((work / "fir").resolve())
-    digest = hashlib.sha256((work / "fir" / "fir.json").read_bytes()).hexdigest()
-    assert first["provenance"]["data"]["fir_digest"] == digest
+    identity = FirResults.open(work / "fir").identity
+    assert first["provenance"]["data"]["fir"]["identity"] == identity
 
     assert main([*fir, "--cutoff", "5", "--force"]) == 0
     capsys.readouterr()
@@ -117,7 +117,7 @@ def test_a_fit_of_recomputed_fir_results_is_refit_on_resume(dataset, tmp_path, m
     assert "0 resumed" in printed.out and "1 redone" in printed.out
     assert "other FIR results" in printed.out  # the summary's reason
     again = json.loads(path.read_text())
-    assert again["provenance"]["data"]["fir_digest"] != digest
+    assert again["provenance"]["data"]["fir"]["identity"] != identity
     assert again["cost"] != pytest.approx(first["cost"], rel=1e-6)
     # Unchanged since: kept.
     assert main([*run, "--resume"]) == 0

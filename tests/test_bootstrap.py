@@ -94,28 +94,29 @@ def test_a_killed_bootstrap_resumes_to_the_same_replicates(fitted, tmp_path):
 
 def test_bootstrap_json_names_its_fit_and_data_and_a_changed_fit_is_not_resumed(fitted,
                                                                                  tmp_path):
-    """bootstrap.json held only the problem's name: it now records the fit file (absolute
-    path, the SHA-256 of its bytes), the fit's problem and settings and the data's content
-    digest; the chunks' digest covers the refits' IPOPT settings and the data."""
+    """bootstrap.json held only the problem's name: it now records the fit file (its path, the
+    SHA-256 of its bytes), the fit's problem and settings and the data's identity; the chunks'
+    digest covers the refits' IPOPT settings and the data."""
     import dataclasses
     import hashlib
     import io
 
     from bikeopt.batch.store import normalized
-    from bikeopt.data.identity import dataset_digest
+    from bikeopt.data.identity import dataset_identity
+    from bikeopt.portable import resolve_path
 
     root, result, path, _ = fitted
     out = tmp_path / "boot"
     content = run_bootstrap(result, out, 2, seed=0, spec=ExecutorSpec(workers=1), chunk=2,
                             fit_file=path)
     stored = json.loads((out / "bootstrap.json").read_text())
-    assert stored["fit_file"]["path"] == str(path.absolute())
+    assert resolve_path(stored["fit_file"]["path"]).absolute() == path.absolute()
     assert stored["fit_file"]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
     assert stored["fit_file"]["result_sha256"] is None  # saved by fit(), not by a batch
     assert stored["problem"] == normalized(result.problem.to_dict())
     assert stored["settings"] == normalized(result.settings.to_dict())
-    assert stored["data"]["dataset_digest"] == dataset_digest(root / "data")
-    assert stored["data"]["dataset"] == str(root / "data")
+    assert stored["data"]["dataset"]["digest"] == dataset_identity(root / "data").digest
+    assert stored["data"]["name"] == str(root / "data")
     assert content["digest"] == stored["digest"]
     log = io.StringIO()
     run_bootstrap(result, out, 2, seed=0, spec=ExecutorSpec(workers=1), chunk=2, log=log)

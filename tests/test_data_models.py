@@ -3,21 +3,23 @@
 Each model's riders get their own thesis table's gains (Tables 3.2-3.4, 4.1), are simulated with
 that model (the truth re-simulates with it), and a table whose loop is unstable is a named error
 listing the runs, with spectral radii checked against :meth:`ClosedLoop.spectral_radius`
-directly. The default settings keep the digest and bytes they had before the model choice
-existed; :func:`realize` gives what :func:`synthesize` writes.
+directly. The default settings keep the digest and output they had before the model choice
+existed (within floating-point tolerance); :func:`realize` gives what :func:`synthesize` writes.
 """
 
 from __future__ import annotations
 
-import hashlib
+import json
 import pickle
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bikeopt.cli.main import main
 from bikeopt.data import load_dataset, truth_signals
+from bikeopt.data.fingerprint import disagreement, fingerprint
 from bikeopt.data.synthetic import (
     SynthSettings,
     UnstableGainsError,
@@ -32,31 +34,15 @@ from bikeopt.loop.closedloop import ClosedLoop
 from bikeopt.model import bicycle, riders
 from bikeopt.thesis.published import lateral_gains, table_4_1
 
-# Computed on main at bfb868c (before the model choice and the difficulties existed) with
-# synthesize(default_settings(kind, riders=1, duration=10.0, speeds=(first speed,)), folder):
-# the SHA-256 of every file, and the digest of default_settings(kind).
+# The digest of default_settings(kind), computed on main at bfb868c (before the model choice and
+# the difficulties existed): a hash of the settings' JSON text, not of computed numbers.
 MAIN_DIGESTS = {"lateral": "fd7da6f09568b8ef5e57fd680c74602c9536ac9158ed8d04aff63e26ce070439",
                 "steering": "92fff07ceda64ab9f71cccd1d92e2fe769784497fc7a06631c9e8d894ed79985"}
-MAIN_FILES = {
-    "lateral": {
-        "manifest.json": "436a127366f3ede4df8b88f3015733b7e143f0514a3109b08ba0861426287194",
-        "runs/rider01_v2.8_haptics-off.npy":
-            "a2b8da7f01522d192044252b0bdf6296629bb7d5e5f728fec11e29846296b606",
-        "runs/rider01_v2.8_haptics-on.npy":
-            "1edf07c50bdcd5240023c48ad64a5a0654050df9e48fc80640be879cde0be0eb",
-        "truth/rider01_v2.8_haptics-off.npy":
-            "84db525b3dcf4b5f5974a1f122e5911022a8916881443f64aa273a42a6b68ff0",
-        "truth/rider01_v2.8_haptics-on.npy":
-            "ddc9be089e932904e6224549ec60711d9b8156a0b8fb550deb6a4680a7300f54",
-        "truth.json": "437bc013c29f58146301fa13713dacd94447a4cc437e0f88d28f6ee1f45d26a0"},
-    "steering": {
-        "manifest.json": "05619f1a70601808fe89d84725273f14584387d3385bdb707d85dda6a9efdef7",
-        "runs/rider01_v2.68_haptics-on.npy":
-            "e461e57ed13154f99e84d615053f50194d1904b0a1f180704bb8feb1b363fe63",
-        "truth/rider01_v2.68_haptics-on.npy":
-            "9b5b4df6ee5946c6031e02aca24c131a613b277700e7c3854b91c4fde0510598",
-        "truth.json": "6194f65358f31468f5e0b58c033d407a8d194d1d529b6acfc7917a5a375c7232"},
-}
+# Fingerprints (bikeopt.data.fingerprint) of every array file that
+# synthesize(default_settings(kind, riders=1, duration=10.0, speeds=(first speed,)), folder)
+# writes, recorded at 17da085, whose files were byte for byte those of bfb868c on the CI machine
+# (the SHA-256 test this one replaces). Fingerprints, not hashes: the bytes depend on the CPU.
+MAIN_FINGERPRINTS = Path(__file__).parent / "data" / "generator_fingerprints.json"
 
 TABLES = {"zero-delay": "3.2", "variable-delay": "3.3", "vdrop": "3.4", "dop": "3.4"}
 """The table each lateral model's gains come from (docs/data.md)."""
@@ -73,16 +59,25 @@ def _plant_and_rider(model: str, condition: str):
 
 
 @pytest.mark.parametrize("kind", ["lateral", "steering"])
-def test_default_digest_and_bytes_are_those_of_main(kind, tmp_path):
+def test_default_settings_and_output_are_those_of_main(kind, tmp_path):
     assert default_settings(kind).digest() == MAIN_DIGESTS[kind]
     assert default_settings(kind, model="vdrop" if kind == "lateral" else "cocontraction"
                             ).digest() == MAIN_DIGESTS[kind]
     first = default_settings(kind).speeds[0]
     folder = synthesize(default_settings(kind, riders=1, duration=10.0, speeds=(first,)),
                         tmp_path / "ds")
-    files = {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-             for p in sorted(folder.rglob("*")) if p.is_file()}
-    assert files == MAIN_FILES[kind]
+    expected = json.loads(MAIN_FINGERPRINTS.read_text())[kind]
+    written = {p.relative_to(folder).as_posix(): p for p in sorted(folder.rglob("*.npy"))}
+    assert sorted(written) == sorted(expected)
+    for name, path in written.items():
+        table = np.load(path)
+        assert not disagreement(expected[name], fingerprint({n: table[n]
+                                                             for n in table.dtype.names})), name
+    # A change the size of a modelling change is far outside the tolerance.
+    table = np.load(written[sorted(written)[0]])
+    table["phi"] *= 1 + 1e-6
+    assert "phi" in disagreement(expected[sorted(written)[0]],
+                                 fingerprint({n: table[n] for n in table.dtype.names}))
 
 
 CASES = [("zero-delay", (2.8, 3.6, 4.7, 5.7), ("haptics-on", "haptics-off")),

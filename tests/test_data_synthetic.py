@@ -81,7 +81,8 @@ def test_generated_dataset_passes_check(lateral, capsys):
     assert "OK: every run passed validation" in out and "8 runs" in out
     # The summary's perturbation count (found in the noisy w) equals the truth's pulse count.
     n_pulses = sum(len(r["pulses"]) for r in lateral.truth["runs"].values())
-    assert out.splitlines()[-2].split()[-1] == str(n_pulses)
+    assert out.splitlines()[-3].split()[-1] == str(n_pulses)
+    assert out.splitlines()[-1].startswith("identity ") and "by the recipe" in out
 
 
 @pytest.mark.parametrize("which", ["lateral", "steering"])

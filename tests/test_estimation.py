@@ -123,11 +123,11 @@ def test_result_round_trips_through_json(tmp_path):
     path = result.save(tmp_path / "fit.json")
     again = FitResult.load(path)
     assert again.estimates == pytest.approx(result.estimates)
-    # The typed problem comes back (its in-memory runs as a digest).
+    # The typed problem comes back (its in-memory runs as a fingerprint).
     assert again.problem.name == "zero-delay/haptics-on/3.6"
     assert again.problem.rider == problem.rider and again.problem.plant == problem.plant
     assert again.problem.cost == problem.cost and again.settings == FitSettings(starts=2)
-    assert again.problem.to_dict()["data"]["digest"] == problem.data.digest
+    assert again.problem.to_dict()["data"]["fingerprint"] == problem.data.fingerprint
     assert again.estimator == "oe-measured"
     assert again.provenance["versions"]["casadi"]
     assert again.provenance["seed"] == 0

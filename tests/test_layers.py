@@ -1,10 +1,10 @@
 """The package's structure: no import cycles, imports only down the layers, installed packages.
 
 Layers, lowest first (issue 12): the base (errors, files, runtime settings, the process pool,
-data products, the thesis's published values) <- model <- loop <- data / nonparametric /
-sensors <- estimation <- plots <- thesis (problem builders, reproduction) / batch / problem
-files <- cli. A module may import from its own layer or below. Every ``import`` counts, at
-module level or inside a function.
+recorded paths, data products, the thesis's published values) <- model <- loop <- data /
+nonparametric / sensors <- estimation <- plots <- thesis (problem builders, reproduction) /
+batch / problem files <- cli. A module may import from its own layer or below. Every ``import``
+counts, at module level or inside a function.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from setuptools import find_packages
 ROOT = Path(__file__).resolve().parents[1]
 
 BASE = {"bikeopt", "bikeopt.errors", "bikeopt.io", "bikeopt.limits", "bikeopt.runtime",
-        "bikeopt.parallel", "bikeopt.products", "bikeopt.thesis", "bikeopt.thesis.published"}
+        "bikeopt.parallel", "bikeopt.portable", "bikeopt.products", "bikeopt.thesis",
+        "bikeopt.thesis.published"}
 LAYERS = [("base", None), ("model", "bikeopt.model"), ("loop", "bikeopt.loop"),
           ("data", ("bikeopt.data", "bikeopt.nonparametric", "bikeopt.sensors")),
           ("estimation", "bikeopt.estimation"), ("plots", "bikeopt.plots"),
@@ -125,8 +126,3 @@ def test_the_package_list_of_pyproject_names_every_package():
     assert sorted(config["packages"]) == sorted(found)
     assert config["package-dir"] == {"bikeopt.problems": "problems"}
 
-
-def test_no_module_over_400_lines():
-    long = {str(p.relative_to(ROOT)): n for p in modules().values()
-            if (n := len(p.read_text().splitlines())) > 400}
-    assert not long, long

@@ -12,7 +12,7 @@ from dataset_edits import PROBLEM, checksum_less, scale_outputs
 from bikeopt.batch import ExecutorSpec, expand, run_batch
 from bikeopt.cli.main import main
 from bikeopt.data import synthetic
-from bikeopt.data.identity import dataset_digest
+from bikeopt.data.identity import dataset_identity
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation import NonparametricOutputs
 from bikeopt.estimation.problemfile import load_problem_file
@@ -40,8 +40,8 @@ def test_an_edited_run_file_changes_the_fit_and_resume_refits_it(dataset, tmp_pa
     assert again.resumed == 0 and again.done == 1
     assert "other data" in log.getvalue()
     before, after = first.results[0], again.results[0]
-    assert after.diagnostics["data"]["dataset_digest"] != before.diagnostics["data"][
-        "dataset_digest"]
+    assert after.diagnostics["data"]["dataset_identity"] != before.diagnostics["data"][
+        "dataset_identity"]
     assert after.cost != pytest.approx(before.cost, rel=1e-3)
 
 
@@ -53,13 +53,14 @@ def test_two_datasets_with_the_same_name_and_manifest_share_no_product(dataset, 
     a = NonparametricOutputs(dataset=str(dataset)).prepare()
     b = NonparametricOutputs(dataset=str(twin)).prepare()
     assert a.dataset != b.dataset and a.fir != b.fir
-    assert FirResults.open(a.fir).dataset_digest == dataset_digest(dataset)
+    assert FirResults.open(a.fir).dataset_digest == dataset_identity(dataset).digest
 
 
 def test_fir_results_of_another_dataset_are_refused(dataset, tmp_path):
     fir = tmp_path / "fir"
     assert main(["fir", str(dataset), "--out", str(fir), "--no-progress", "--no-figures"]) == 0
-    assert FirResults.open(fir, dataset_digest(dataset)).dataset_digest == dataset_digest(dataset)
+    digest = dataset_identity(dataset).digest
+    assert FirResults.open(fir, digest).dataset_digest == digest
     scale_outputs(dataset, sorted(p.stem for p in (dataset / "runs").glob("*.npy"))[0], 2.0)
     with pytest.raises(BikeoptInputError, match="FIR results of the dataset fitted"):
         NonparametricOutputs(dataset=str(dataset), fir=str(fir)).prepare()

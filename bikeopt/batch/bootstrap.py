@@ -28,14 +28,15 @@ from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.noise import estimate_noise
 from bikeopt.estimation.replay import Replay
 from bikeopt.estimation.result import FitResult, clean, versions
+from bikeopt.portable import portable_path
 
 
-def _digest(result: FitResult, noise, seed: int, dataset_digest: str) -> str:
+def _digest(result: FitResult, noise, seed: int, dataset: str) -> str:
     """The chunks' specification: a change of the fit (problem, estimate, IPOPT settings of the
-    refits), of the noise, the seed or the data's content gives other chunks."""
+    refits), of the noise, the seed or the data's identity gives other chunks."""
     text = json.dumps(clean({"problem": result.problem.to_dict(), "estimate": result.estimates,
                              "ipopt": dict(result.settings.ipopt), "noise": noise.to_dict(),
-                             "seed": seed, "dataset_digest": dataset_digest}), sort_keys=True)
+                             "seed": seed, "dataset_identity": dataset}), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -51,8 +52,9 @@ def fit_source(result: FitResult, fit_file=None) -> dict:
     Returns
     -------
     dict
-        ``path`` (absolute), ``sha256`` of the file's bytes, and ``result_sha256``, the
-        checksum of its numbers a batch stores (None for a fit saved outside a batch).
+        ``path`` (:func:`bikeopt.portable.portable_path`), ``sha256`` of the file's bytes, and
+        ``result_sha256``, the checksum of its numbers a batch stores (None for a fit saved
+        outside a batch).
     """
     batch = result.provenance.get("batch") if isinstance(result.provenance, dict) else None
     stored = batch.get("result_sha256") if isinstance(batch, dict) else None
@@ -64,16 +66,7 @@ def fit_source(result: FitResult, fit_file=None) -> dict:
     except OSError as exc:
         raise BikeoptInputError("fit", str(fit_file), f"a readable fit file ({exc.strerror})"
                                 ) from None
-    return {"path": str(path), "sha256": digest, "result_sha256": stored}
-
-
-def _fitted_digest(result: FitResult):
-    """The dataset digest the fit recorded (provenance or diagnostics), or None."""
-    for where in (result.provenance, result.diagnostics):
-        data = where.get("data") if isinstance(where, dict) else None
-        if isinstance(data, dict) and data.get("dataset_digest"):
-            return data["dataset_digest"]
-    return None
+    return {"path": portable_path(path), "sha256": digest, "result_sha256": stored}
 
 
 def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0,
@@ -121,11 +114,12 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
         raise BikeoptInputError("out", str(out), "a folder for the bootstrap (this is not one)")
     source = fit_source(result, fit_file)
     products = problem.data.prepare()
-    fitted = _fitted_digest(result)
-    if fitted is not None and fitted != products.dataset:
-        raise BikeoptInputError("fit", source["path"] or problem.name, "a fit of the data as they"
-                                f" are now (the fit saw dataset digest {fitted[:12]}..., "
-                                f"{problem.data.dataset} now has {products.dataset[:12]}...)")
+    recorded = result.provenance.get("data") if isinstance(result.provenance, dict) else None
+    why = products.disagreement(recorded) if recorded else ""
+    if why:
+        raise BikeoptInputError("fit", source["path"] or problem.name, "a fit of the data as "
+                                f"they are now ({why.removeprefix('it was ')}: "
+                                f"{problem.data.dataset})")
     cost, _ = problem.build(products)
     theta = np.array([result.estimates[g] for g in cost.free])
     noise = estimate_noise(Replay.of(problem, cost, products), theta, products)
@@ -166,8 +160,8 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
     content = clean({"fit": problem.name, "estimator": result.estimator, "seed": seed,
                      "replicates": replicates_n, "fit_file": source,
                      "problem": problem.to_dict(), "settings": result.settings.to_dict(),
-                     "data": {"dataset": problem.data.dataset, "path": products.path,
-                              **data_identity(products)},
+                     "data": {"name": problem.data.dataset,
+                              "path": portable_path(products.path), **data_identity(products)},
                      "noise": noise.to_dict(), "digest": digest,
                      "summary": summary.to_dict(), "rows": ordered, "versions": versions()})
     durable_write(out / "bootstrap.json", (json.dumps(content, indent=1) + "\n").encode())

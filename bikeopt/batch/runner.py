@@ -147,13 +147,13 @@ def prepare_data(tasks, progress: bool | None = None) -> list:
 
 
 def data_identities(tasks, log=sys.stderr) -> dict:
-    """The data digests of tasks whose workers prepare their own data, read here for resume.
+    """What the data are, for tasks whose workers prepare their own data, read here for resume.
 
     Where the data are not prepared in this process (a remote scheduler), the stored fits are
-    still compared with the data as this machine reads them: the dataset's content digest and
-    the digest of a given ``fir`` folder (:meth:`Experiment.identity`; no dataset is generated
-    and no FIR step run). A dataset this machine cannot read is reported: changes of its data
-    go undetected for those tasks.
+    still compared with the data as this machine reads them: the dataset's identity and
+    fingerprint and those of a given ``fir`` folder (:meth:`Experiment.identity`; no dataset is
+    generated and no FIR step run). A dataset this machine cannot read is reported: changes of
+    its data go undetected for those tasks.
 
     Parameters
     ----------
@@ -164,7 +164,7 @@ def data_identities(tasks, log=sys.stderr) -> dict:
     Returns
     -------
     dict
-        ``id(task) -> (dataset_digest, fir_digest)`` for the tasks whose data could be read.
+        ``id(task) -> DataProducts`` for the tasks whose data could be read.
     """
     seen, unreadable = {}, {}
     for t in tasks:
@@ -296,16 +296,14 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
 def _resumable(tasks, stores, label, resume, log, known):
     """Stored results to keep and tasks to run: ``(results by label, todo, redone)``.
 
-    ``known``: ``id(task) -> (dataset digest, FIR digest)`` of tasks not prepared here.
+    ``known``: ``id(task) -> DataProducts`` (identities only) of tasks not prepared here.
     """
     results, todo, redone = {}, [], []
     for t in tasks:
         if not resume:
             todo.append(t)
             continue
-        digests = ((t.products.dataset, t.products.fir_digest) if t.products
-                   else known.get(id(t), (None, None)))
-        check = stores[id(t)].check(t, *digests)
+        check = stores[id(t)].check(t, t.products or known.get(id(t)))
         if check.state == "done":
             results[label[id(t)]] = check.result
             continue

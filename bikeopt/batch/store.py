@@ -29,6 +29,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from bikeopt.data.fingerprint import disagreement
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.result import FitResult, clean
 from bikeopt.io import atomic_write_bytes
@@ -99,6 +100,32 @@ def result_digest(result: dict) -> str:
     content["starts"] = [{k: v for k, v in s.items() if k != "seconds"}
                          for s in result.get("starts", [])]
     return hashlib.sha256(_canonical(normalized(content))).hexdigest()
+
+
+def same_problem(stored, current) -> bool:
+    """Whether two problem records (``to_dict``, as JSON reads it) describe the same fit.
+
+    Equal as JSON, except that the fingerprint of runs given in memory
+    (:attr:`bikeopt.estimation.given.GivenRuns.fingerprint`) is compared within
+    :data:`bikeopt.data.fingerprint.RTOL`: simulated runs have other bytes on another CPU.
+
+    Parameters
+    ----------
+    stored, current : dict
+
+    Returns
+    -------
+    bool
+    """
+    if not isinstance(stored, dict) or not isinstance(current, dict):
+        return stored == current
+    a, b = dict(stored.get("data") or {}), dict(current.get("data") or {})
+    if "fingerprint" in a or "fingerprint" in b:
+        fa, fb = a.pop("fingerprint", None), b.pop("fingerprint", None)
+        if (fa is not None or fb is not None) and disagreement(fa, fb):
+            return False
+        stored, current = {**stored, "data": a}, {**current, "data": b}
+    return stored == current
 
 
 @dataclass(frozen=True)
@@ -177,21 +204,22 @@ class TaskStore:
         """
         return self.figures / f"fit_{task_id}.png"
 
-    def check(self, task, dataset_digest: str | None = None,
-              fir_digest: str | None = None) -> Check:
+    def check(self, task, data=None) -> Check:
         """Whether ``task`` has a valid stored result (see :class:`Check`).
+
+        Checked in the order of the true reason: the file itself, the bikeopt code that made
+        it (a code change refits everything, whatever else changed with it), the problem, the
+        settings, then the data (:meth:`DataProducts.disagreement
+        <bikeopt.estimation.experiment.DataProducts.disagreement>`: identities exactly,
+        fingerprints within floating-point tolerance, so a fit made on another CPU from the
+        same data is current).
 
         Parameters
         ----------
         task : Task
-        dataset_digest : str, optional
-            The current content digest of the task's dataset; a result fitted to other data is
+        data : DataProducts, optional
+            What the task's data are now; a result fitted to other data or FIR results is
             ``changed``. None: not known, not compared.
-        fir_digest : str, optional
-            The current digest of the FIR results the task would use
-            (:attr:`~bikeopt.nonparametric.store.FirResults.digest`); a result fitted to other
-            FIR results (recomputed since, or none recorded) is ``changed``. None or "": not
-            known, not compared.
 
         Returns
         -------
@@ -207,30 +235,25 @@ class TaskStore:
             return Check("corrupt", f"unreadable ({type(exc).__name__}: {exc})")
         if not isinstance(raw, dict):
             return Check("corrupt", "not a JSON object")
-        stored = (raw.get("provenance") or {}).get("batch", {}).get("result_sha256")
+        provenance = raw.get("provenance") or {}
+        stored = provenance.get("batch", {}).get("result_sha256")
         if stored is not None and stored != result_digest(raw):
             return Check("corrupt", "its content does not match its checksum")
         if stored is None:
             return Check("corrupt", "it has no checksum (edited, or not written by a batch)")
-        if raw.get("problem") != normalized(task.problem.to_dict()):
-            return Check("changed", "it holds a fit of a different problem")
-        if raw.get("settings") != normalized(task.settings.to_dict()):
-            return Check("changed", "it was fitted with different settings")
-        seen = ((raw.get("provenance") or {}).get("data") or {}).get("dataset_digest")
-        if dataset_digest is not None and seen != dataset_digest:
-            return Check("changed", "it was fitted to other data (the dataset's content "
-                         "changed since)")
-        seen_fir = ((raw.get("provenance") or {}).get("data") or {}).get("fir_digest")
-        if fir_digest and seen_fir != fir_digest:
-            folder = ((raw.get("provenance") or {}).get("data") or {}).get("fir_folder", "")
-            return Check("changed", f"it was fitted to other FIR results (the fir.json of "
-                         f"{folder or 'its FIR folder'} changed since: computed again?)"
-                         if seen_fir else "it records no digest of the FIR results it used")
-        code = ((raw.get("provenance") or {}).get("versions") or {}).get("bikeopt_code")
+        code = (provenance.get("versions") or {}).get("bikeopt_code")
         if code != code_identity():
             return Check("changed", f"it was fitted by other bikeopt code ({_short(code)}, "
                          f"this is {_short(code_identity())}: bikeopt's version or source "
                          "changed since)")
+        if not same_problem(raw.get("problem"), normalized(task.problem.to_dict())):
+            return Check("changed", "it holds a fit of a different problem")
+        if raw.get("settings") != normalized(task.settings.to_dict()):
+            return Check("changed", "it was fitted with different settings")
+        if data is not None:
+            why = data.disagreement(provenance.get("data"))
+            if why:
+                return Check("changed", why)
         return Check("done", "", result)
 
     def save_result(self, task, result: dict, outcome=None) -> Path:

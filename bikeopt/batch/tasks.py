@@ -34,6 +34,7 @@ from bikeopt.estimation.problemfile import ProblemFile
 from bikeopt.estimation.settings import FitSettings
 from bikeopt.plots import render
 from bikeopt.plots.estimation import fit_signals
+from bikeopt.portable import portable_path
 
 _FIT_LOCK = threading.Lock()
 """IPOPT/MUMPS is not thread-safe (casadi#3456): a Dask worker given several threads runs its
@@ -105,8 +106,9 @@ class Task:
         return self.settings.seed
 
     def full_provenance(self) -> dict:
-        """What the result records about where the task came from."""
-        return {"problem_file": self.source, "problem_sha256": self.sha256, **self.provenance,
+        """What the result records about where the task came from (paths portable)."""
+        return {"problem_file": portable_path(self.source), "problem_sha256": self.sha256,
+                **self.provenance,
                 "task_id": self.task_id, "grid_point": dict(self.point)}
 
 
@@ -240,7 +242,7 @@ def execute(task: Task) -> Outcome:
 
 
 def data_identity(products: DataProducts | None) -> dict:
-    """Which data a fit saw: the dataset's content digest, the FIR results folder and digest.
+    """Which data a fit saw (:meth:`DataProducts.record`): identities and fingerprints.
 
     Parameters
     ----------
@@ -249,13 +251,9 @@ def data_identity(products: DataProducts | None) -> dict:
     Returns
     -------
     dict
-        Empty for in-memory data; ``fir_digest`` is :attr:`FirResults.digest
-        <bikeopt.nonparametric.store.FirResults.digest>` (SHA-256 of the ``fir.json`` used).
+        Empty for in-memory data.
     """
-    if products is None:
-        return {}
-    return {"dataset_digest": products.dataset, "fir_folder": products.fir,
-            "fir_digest": products.fir_digest}
+    return products.record() if products is not None else {}
 
 
 def fit_figure_png(task: Task, cost, result, products) -> bytes:

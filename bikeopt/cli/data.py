@@ -152,6 +152,7 @@ def run_check(args) -> int:
     """
     from pathlib import Path
 
+    from bikeopt.data.identity import dataset_identity
     from bikeopt.data.loader import check_dataset
     from bikeopt.data.summary import summary_text
     from bikeopt.estimation.experiment import dataset_path
@@ -164,6 +165,11 @@ def run_check(args) -> int:
         print(summary_text(report.dataset))
     if report.ok:
         print("OK: every run passed validation")
+        identity = dataset_identity(folder)
+        how = ({"recipe": "by the recipe that generated it: every run matches its hash and "
+                          "fingerprint",
+                "content": "by the bytes of its files"})[identity.basis]
+        print(f"identity {identity.digest[:16]}..., {how} (docs/data.md, 'Identity')")
         return 0
     n = len(report.manifest.runs)
     print(f"FAILED: {len(report.problems)} problem(s) in {n} run(s):", file=sys.stderr)

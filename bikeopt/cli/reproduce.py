@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import sys
 
+from bikeopt.batch import recheck
 from bikeopt.batch.executors import ExecutorSpec
-from bikeopt.cli.common import positive_int
+from bikeopt.cli.common import non_negative_int, positive_int
 from bikeopt.cli.outputs import folder_output
+from bikeopt.portable import command_line
 from bikeopt.runtime import available_cores
 from bikeopt.thesis import reproduction as report
 
@@ -40,7 +42,17 @@ def register(sub) -> None:
     p.add_argument("--no-resume", action="store_true",
                    help="fit everything again (default: keep valid stored fits)")
     p.add_argument("--status", action="store_true",
-                   help="only print what is stored, what is left and an estimate of the time")
+                   help="only print what is stored and current, what is left and an estimate "
+                   "of the time")
+    p.add_argument("--check", action="store_true",
+                   help="refit a sample of the stored current fits in a temporary folder and "
+                   "print how far the refits are from them (cost, estimates, estimates in "
+                   "standard deviations); nothing stored is changed; exit status 1 if a refit "
+                   "disagrees")
+    p.add_argument("--sample", type=positive_int, default=12, metavar="N",
+                   help="fits to refit with --check (default 12, chosen with --seed)")
+    p.add_argument("--seed", type=non_negative_int, default=0,
+                   help="seed of the --check sample (default 0)")
     p.add_argument("--report-only", action="store_true",
                    help="no fitting: rebuild Table 3.1 and the report from the stored fits")
     p.add_argument("--starts", type=positive_int,
@@ -67,16 +79,31 @@ def run(args) -> int:
     int
         Exit status: 1 if a task of this run failed, else 0.
     """
-    if not args.status:  # --status only reads
+    if not (args.status or args.check):  # these only read
         folder_output(args.out, False)
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     only = [s.strip() for s in args.only.split(",")] if args.only else None
     changes = {"starts": args.starts} if args.starts is not None else None
     plan = report.plan(args.problems, args.out, only=only, changes=changes,
-                       figure=not args.no_figures, provenance={"command": " ".join(sys.argv)},
+                       figure=not args.no_figures, provenance={"command": command_line(sys.argv)},
                        recovery=not args.no_recovery)
+    if args.status or args.check:
+        checked = report.checks(plan)
+        for line in report.status(checked):
+            print(line)
+    if args.check:
+        stored = [row for rows in report.collect(plan, checked).values() for row in rows]
+        if not stored:
+            print("no current fit to check")
+            return 1
+        sample = recheck.choose(stored, args.sample, args.seed)
+        print(f"refitting {len(sample)} of the {len(stored)} current fits (seed {args.seed})")
+        comparisons = recheck.recheck(sample, spec, progress=not args.no_progress)
+        for line in recheck.report_lines(comparisons):
+            print(line)
+        return 0 if all(c.agrees for c in comparisons) else 1
     if args.status:
-        for line in report.estimate(plan, report.collect(plan),
+        for line in report.estimate(plan, report.collect(plan, checked),
                                     args.workers or available_cores()):
             print(line)
         return 0

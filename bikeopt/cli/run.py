@@ -30,6 +30,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.experiment import Experiment
 from bikeopt.estimation.problem import ESTIMATORS
 from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.portable import command_line
 
 
 def estimator_list(text: str) -> tuple[str, ...]:
@@ -129,7 +130,7 @@ def tasks_of(args):
             overrides[key] = list(values)
     changes = {k: v for k, v in (("starts", args.starts), ("seed", args.seed)) if v is not None}
     tasks = expand(pfile, overrides, changes, figure=not args.no_figures,
-                   provenance={"command": " ".join(sys.argv)}, estimators=args.estimator)
+                   provenance={"command": command_line(sys.argv)}, estimators=args.estimator)
     if args.fir:
         # Absolute: the fits record it, and bootstrap or resume may run from another folder.
         fir = str(Path(args.fir).resolve())

@@ -2,8 +2,8 @@
 
 A synthetic dataset is the product ``synthetic`` of its generator settings
 (:meth:`SynthSettings.to_json`, the generator name and version); a resampled copy is the
-product ``resampled`` of its source dataset's content digest
-(:func:`bikeopt.data.identity.dataset_digest`), the output rate and the resampler's settings
+product ``resampled`` of its source dataset's identity
+(:func:`bikeopt.data.identity.dataset_identity`), the output rate and the resampler's settings
 and version. Both live below ``<cache>/products/`` (:mod:`bikeopt.products`), are verified
 file by file before use and rebuilt, with a message, when they do not verify.
 
@@ -18,9 +18,10 @@ import sys
 from pathlib import Path
 
 from bikeopt.data.format import Dataset
-from bikeopt.data.identity import dataset_digest
+from bikeopt.data.identity import dataset_identity
 from bikeopt.data.loader import load_dataset
 from bikeopt.data.manifest import read_manifest
+from bikeopt.data.resample import GENERATOR as RESAMPLER
 from bikeopt.data.resample import rational_ratio, resample_run
 from bikeopt.data.resample import settings as resampler_settings
 from bikeopt.data.synthetic import default_workers, synthesize
@@ -95,7 +96,7 @@ def resampled_product(path, sample_rate: float, *, cache=None) -> Product:
     path = Path(path)
     manifest = read_manifest(path)
     rational_ratio(manifest.sample_rate, sample_rate)  # bad rates fail before work
-    inputs = {"source": dataset_digest(path), "sample_rate": float(sample_rate),
+    inputs = {"source": dataset_identity(path).digest, "sample_rate": float(sample_rate),
               "resampler": resampler_settings()}
 
     def make(folder: Path) -> None:
@@ -108,7 +109,7 @@ def resampled_product(path, sample_rate: float, *, cache=None) -> Product:
             if (path / TRUTH_DIR).is_dir():
                 shutil.copytree(path / TRUTH_DIR, folder / TRUTH_DIR)
             writer.truth_runs = dict(truth.pop("signals", {}))
-        writer.close(truth=truth, generator={"name": "bikeopt.data.resample", **inputs},
+        writer.close(truth=truth, generator={"name": RESAMPLER, **inputs},
                      description=f"{manifest.description} Resampled to {sample_rate:g} Hz "
                                  "(anti-alias FIR, zero phase; w as the mean over each step).")
 

@@ -9,17 +9,21 @@ Example (one run shown)::
       "runs": [{"run_id": "rider01_v2.8_haptics-on", "file": "runs/rider01_v2.8_haptics-on.npy",
                 "rider": "rider01", "speed": 2.8, "condition": "haptics-on",
                 "perturbation": "lateral", "subset": "train", "n_samples": 60000,
-                "sha256": "..."}],
+                "sha256": "...", "fingerprint": {"delta": [mean, rms, projection], ...}}],
       "truth": "truth.json",
       "description": "..."
     }
 
-``sha256`` (of the run file's bytes) is optional; when present the loader checks it. ``truth``,
-``description`` and ``generator`` are optional.
+``sha256`` (of the run file's bytes) is optional; when present the loader checks it.
+``fingerprint`` (:mod:`bikeopt.data.fingerprint`: mean, RMS and sign projection of every column,
+numbers that survive another CPU within a tolerance where the bytes do not) is optional; bikeopt's
+writers record it, and :func:`bikeopt.data.identity.dataset_identity` needs it to identify a
+generated dataset by what made it. ``truth``, ``description`` and ``generator`` are optional.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -46,6 +50,7 @@ RUN_SUFFIXES = (".csv", ".npy")
 _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 _REQUIRED_RUN_KEYS = ("run_id", "file", "rider", "speed", "condition", "perturbation",
                       "subset", "n_samples")
+_OPTIONAL_RUN_KEYS = ("sha256", "fingerprint")
 
 
 @dataclass(frozen=True)
@@ -73,6 +78,9 @@ class RunEntry:
         Number of rows the file must hold (>= 2).
     sha256 : str or None
         Hex digest of the file's bytes, or None when the manifest gives none.
+    fingerprint : dict or None
+        Column -> ``[mean, rms, projection]`` of the file's columns (in their units;
+        :func:`bikeopt.data.fingerprint.fingerprint`), or None when the manifest gives none.
     """
 
     run_id: str
@@ -84,12 +92,14 @@ class RunEntry:
     subset: str
     n_samples: int
     sha256: str | None = None
+    fingerprint: dict | None = dataclasses.field(default=None, compare=False)
 
     def to_json(self) -> dict[str, Any]:
-        """The entry as a JSON object of the manifest's ``runs`` list (``sha256`` if known)."""
+        """The entry as a JSON object of the manifest's ``runs`` list (optional keys if known)."""
         out = {k: getattr(self, k) for k in _REQUIRED_RUN_KEYS}
-        if self.sha256 is not None:
-            out["sha256"] = self.sha256
+        for key in _OPTIONAL_RUN_KEYS:
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
         return out
 
 
@@ -314,10 +324,10 @@ def _parse_run(r, i: int, where: str) -> RunEntry:
         raise BikeoptInputError(f"runs[{i}]", r, "a run entry object", where)
     for key in _REQUIRED_RUN_KEYS:
         _get(r, key, where, p)
-    unknown = sorted(set(r) - set(_REQUIRED_RUN_KEYS) - {"sha256"})
+    unknown = sorted(set(r) - set(_REQUIRED_RUN_KEYS) - set(_OPTIONAL_RUN_KEYS))
     if unknown:
         raise BikeoptInputError(f"runs[{i}]", unknown, f"only the keys {list(_REQUIRED_RUN_KEYS)} "
-                                "and 'sha256'", where)
+                                f"and {list(_OPTIONAL_RUN_KEYS)}", where)
     run_id = _text(r["run_id"], p + "run_id", where)
     if not _RUN_ID.match(run_id):
         raise BikeoptInputError(p + "run_id", run_id, "letters, digits and _ . + - only "
@@ -338,4 +348,23 @@ def _parse_run(r, i: int, where: str) -> RunEntry:
                     perturbation=_choice(r["perturbation"], p + "perturbation", PERTURBATIONS,
                                          where),
                     subset=_choice(r["subset"], p + "subset", SUBSETS, where),
-                    n_samples=n, sha256=sha)
+                    n_samples=n, sha256=sha,
+                    fingerprint=_fingerprint(r.get("fingerprint"), p + "fingerprint", where))
+
+
+def _fingerprint(value, field: str, where: str) -> dict | None:
+    """A run's fingerprint: every column once, three finite numbers each (RMS >= 0)."""
+    if value is None:
+        return None
+    if not isinstance(value, dict) or sorted(value) != sorted(COLUMNS):
+        raise BikeoptInputError(field, value if not isinstance(value, dict) else sorted(value),
+                                f"an object with one [mean, rms, projection] per column "
+                                f"{list(COLUMNS)}", where)
+    for name in sorted(value):
+        numbers = value[name]
+        if not (isinstance(numbers, list) and len(numbers) == 3
+                and all(not isinstance(x, bool) and isinstance(x, (int, float))
+                        and math.isfinite(x) for x in numbers) and numbers[1] >= 0):
+            raise BikeoptInputError(f"{field}.{name}", numbers, "[mean, rms, projection]: "
+                                    "three finite numbers, rms >= 0", where)
+    return {name: [float(x) for x in value[name]] for name in sorted(value)}

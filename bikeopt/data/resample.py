@@ -22,6 +22,9 @@ from scipy import signal
 
 from bikeopt.errors import BikeoptInputError
 
+GENERATOR = "bikeopt.data.resample"
+"""The name a resampled dataset's manifest gives as its generator."""
+
 PASS_FRACTION = 0.8
 """Pass-band edge as a fraction of the output Nyquist frequency."""
 ATTENUATION_DB = 80.0

@@ -12,6 +12,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from bikeopt.data.fingerprint import fingerprint
 from bikeopt.data.format import COLUMNS, FORMAT_NAME, Run, units_for
 from bikeopt.data.manifest import MANIFEST, Manifest, RunEntry
 from bikeopt.data.runfiles import encode_run
@@ -59,7 +60,8 @@ def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict 
     Returns
     -------
     entry : RunEntry
-        The manifest entry, with the file's SHA-256.
+        The manifest entry, with the file's SHA-256 and the fingerprint of its columns (the
+        columns decode from either format to exactly these values).
     truth_info : dict or None
         ``{"file", "sha256"}`` of the truth file, if one was written.
     """
@@ -69,7 +71,8 @@ def write_run(folder: Path, run: Run, suffix: str = ".npy", truth_signals: dict 
     rel = f"runs/{run.run_id}{suffix}"
     atomic_write_bytes(folder / rel, data)
     entry = RunEntry(file=rel, n_samples=run.n_samples,
-                     sha256=hashlib.sha256(data).hexdigest(), **run.metadata())
+                     sha256=hashlib.sha256(data).hexdigest(), **run.metadata(),
+                     fingerprint=fingerprint(columns))
     truth_info = None
     if truth_signals is not None:
         order = tuple(truth_order or truth_signals)

@@ -8,22 +8,23 @@ An *experiment* is what a problem is fitted to, apart from the estimator (parmes
 - :class:`MeasuredSignals`: the measured signals of the same runs, resampled to the fit's rate.
 - :class:`GivenRuns`: runs already in memory (simulations, tests, bootstrap replicates).
 
-Preparing (:meth:`Experiment.prepare`) locates the dataset, digests its content and obtains its
-FIR results (from the cache, :func:`bikeopt.nonparametric.fir_results`, or a ``bikeopt fir``
+Preparing (:meth:`Experiment.prepare`) locates the dataset, establishes its identity and obtains
+its FIR results (from the cache, :func:`bikeopt.nonparametric.fir_results`, or a ``bikeopt fir``
 folder); the :class:`DataProducts` travel with a batch's tasks: a worker reads only what it needs.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
 from bikeopt.data.default import default_dataset_path
+from bikeopt.data.fingerprint import disagreement
 from bikeopt.data.format import CONDITIONS, SUBSETS
-from bikeopt.data.identity import dataset_digest
+from bikeopt.data.identity import dataset_identity
 from bikeopt.data.loader import load_run
 from bikeopt.data.manifest import read_manifest
 from bikeopt.data.resample import resample_columns, resample_run
@@ -31,6 +32,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.cost import FitRun
 from bikeopt.estimation.given import GivenRuns
 from bikeopt.nonparametric import FirResults, fir_results, nonparametric_output
+from bikeopt.portable import portable_path
 
 SPEED_MATCH = 0.05
 """Largest difference [m/s] between a run's nominal speed and the problem's speed."""
@@ -38,25 +40,93 @@ SPEED_MATCH = 0.05
 
 @dataclass(frozen=True)
 class DataProducts:
-    """Where an experiment's data lives once prepared.
+    """Where an experiment's data lives once prepared, and what the data are.
 
     Attributes
     ----------
     dataset : str
-        Content digest of the dataset (:func:`bikeopt.data.identity.dataset_digest`).
+        Identity of the dataset (:func:`bikeopt.data.identity.dataset_identity`): by recipe
+        for generated data, by content for recorded data.
     path : str
         Dataset folder.
     fir : str
-        Folder of its FIR results (cache product or ``bikeopt fir`` output), absolute.
-    fir_digest : str
-        :attr:`FirResults.digest` of those results ("" when not known); a worker refuses
+        Folder of its FIR results (cache product or ``bikeopt fir`` output), absolute; "" when
+        not known (:meth:`Experiment.identity` of results from the cache).
+    fir_identity : str
+        :attr:`FirResults.identity` of those results ("" when not known); a worker refuses
         results that changed since.
+    dataset_basis : {"recipe", "content"}
+        What :attr:`dataset` is a digest of.
+    dataset_fingerprint : dict or None
+        Set fingerprint of the dataset's runs (recipe basis), compared within
+        :data:`bikeopt.data.fingerprint.RTOL`.
+    fir_fingerprint : dict or None
+        :attr:`FirResults.fingerprint` of the FIR results, compared the same way.
     """
 
     dataset: str
     path: str
     fir: str
-    fir_digest: str = ""
+    fir_identity: str = ""
+    dataset_basis: str = "content"
+    dataset_fingerprint: dict | None = field(default=None, compare=False)
+    fir_fingerprint: dict | None = field(default=None, compare=False)
+
+    def record(self) -> dict:
+        """What a fit records of its data (``provenance["data"]``), paths portable.
+
+        Returns
+        -------
+        dict
+            ``{"dataset": {"digest", "basis", "fingerprint"}, "fir": {"identity",
+            "fingerprint", "folder"}}``.
+        """
+        return {"dataset": {"digest": self.dataset, "basis": self.dataset_basis,
+                            "fingerprint": self.dataset_fingerprint},
+                "fir": {"identity": self.fir_identity, "fingerprint": self.fir_fingerprint,
+                        "folder": portable_path(self.fir)}}
+
+    def disagreement(self, recorded) -> str:
+        """Why a fit that recorded ``recorded`` was not fitted to these data, or ``""``.
+
+        Identities are compared exactly, fingerprints within
+        :data:`bikeopt.data.fingerprint.RTOL`; what is not known here ("" or None) is not
+        compared.
+
+        Parameters
+        ----------
+        recorded : dict
+            A fit's ``provenance["data"]`` (:meth:`record`).
+
+        Returns
+        -------
+        str
+            The reason in words, ``""`` when the data agree.
+        """
+        if not isinstance(recorded, dict) or "dataset" not in recorded:
+            return ("it records its data in an older form (by the bytes of the files, which "
+                    "differ on every CPU)")
+        data = recorded.get("dataset") or {}
+        fir = recorded.get("fir") or {}
+        where = f"{fir.get('folder') or 'its FIR folder'}"
+        if data.get("digest") != self.dataset:
+            return "it was fitted to other data (the dataset's content or recipe changed since)"
+        if self.dataset_fingerprint is not None:
+            why = disagreement(data.get("fingerprint"), self.dataset_fingerprint)
+            if why:
+                return (f"it was fitted to other data (the dataset made by the same recipe "
+                        f"differs here: {why})")
+        if self.fir_identity and fir.get("identity") != self.fir_identity:
+            return (f"it was fitted to other FIR results (those of {where} are of other "
+                    "settings or made other decisions: computed again?)")
+        if self.fir_fingerprint is not None and fir.get("fingerprint") is not None:
+            for role in ("nonparametric", "irfs"):
+                why = disagreement((fir["fingerprint"] or {}).get(role),
+                                   self.fir_fingerprint.get(role))
+                if why:
+                    return (f"it was fitted to other FIR results (the {role} outputs of {where} "
+                            f"differ: {why})")
+        return ""
 
 
 def dataset_path(name: str, generate: bool = True) -> Path:
@@ -136,7 +206,7 @@ class Experiment:
         return {"source": self.source, **asdict(self)}
 
     def prepare(self, progress: bool | None = None) -> DataProducts:
-        """Locate the dataset, digest its content and obtain its FIR results.
+        """Locate the dataset, establish its identity and obtain its FIR results.
 
         Parameters
         ----------
@@ -149,30 +219,32 @@ class Experiment:
         DataProducts
         """
         path = dataset_path(self.dataset)
-        digest = dataset_digest(path)
+        data = dataset_identity(path)
         if self.fir is not None:
-            given = FirResults.open(self.fir, digest)
+            given = FirResults.open(self.fir, data.digest)
             # A folder the user handed in is checked whole here, so a damaged file stops the
             # batch before it starts rather than failing every task.
             for name in ("irfs.npz", "nonparametric.npz"):
                 given.file(name)
         else:
-            given = fir_results(path, digest=digest, progress=progress)
-        return DataProducts(dataset=digest, path=str(path), fir=str(given.folder.resolve()),
-                            fir_digest=given.digest)
+            given = fir_results(path, digest=data.digest, progress=progress)
+        return DataProducts(dataset=data.digest, path=str(path),
+                            fir=str(given.folder.resolve()), fir_identity=given.identity,
+                            dataset_basis=data.basis, dataset_fingerprint=data.fingerprint,
+                            fir_fingerprint=given.fingerprint)
 
-    def identity(self) -> tuple[str, str]:
-        """The dataset's content digest and the given FIR results' digest, computing nothing.
+    def identity(self) -> DataProducts:
+        """What the data are, as far as this machine can tell without computing anything.
 
         For the resume check where the workers prepare their own data (a remote scheduler):
         no dataset is generated and no FIR step run here.
 
         Returns
         -------
-        dataset_digest : str
-        fir_digest : str
-            :attr:`FirResults.digest` of :attr:`fir`; "" when the FIR results come from the
-            cache (keyed by the dataset digest, the settings and the code identity, all
+        DataProducts
+            The dataset's identity and fingerprint; the FIR results' identity and
+            fingerprint for a given :attr:`fir` folder, "" and None when they come from the
+            cache (keyed by the dataset identity, the settings and the code identity, all
             compared on resume).
 
         Raises
@@ -181,9 +253,13 @@ class Experiment:
             If the dataset (or the ``fir`` folder) cannot be read on this machine.
         """
         path = dataset_path(self.dataset, generate=False)
-        digest = dataset_digest(path)
-        fir = FirResults.open(self.fir).digest if self.fir is not None else ""
-        return digest, fir
+        data = dataset_identity(path)
+        fir = FirResults.open(self.fir) if self.fir is not None else None
+        return DataProducts(dataset=data.digest, path=str(path),
+                            fir=str(fir.folder.resolve()) if fir is not None else "",
+                            fir_identity=fir.identity if fir is not None else "",
+                            dataset_basis=data.basis, dataset_fingerprint=data.fingerprint,
+                            fir_fingerprint=fir.fingerprint if fir is not None else None)
 
     def load(self, speed: float, channels, products: DataProducts | None = None,
              rate: float = 200.0) -> tuple[list[FitRun], dict]:
@@ -204,18 +280,18 @@ class Experiment:
         -------
         runs : list of FitRun
         info : dict
-            Rider, run ids, dataset digest and sample rate (the result's provenance).
+            Rider, run ids, dataset identity and sample rate (the result's provenance).
         """
         products = products or self.prepare()
         fir = FirResults.open(products.fir, products.dataset)
-        if products.fir_digest and fir.digest != products.fir_digest:
+        if products.fir_identity and fir.identity != products.fir_identity:
             raise BikeoptInputError("fir", products.fir, "the FIR results prepared for this "
                                     "fit (its fir.json changed after the data were prepared: "
-                                    "computed again meanwhile?)")
+                                    "computed again meanwhile with other settings?)")
         rider, chosen = self._choose(fir.summary, speed)
         runs = [self._fit_run(fir, products, r, channels, rate) for r in chosen]
-        info = {"dataset": self.dataset, "dataset_digest": products.dataset,
-                "path": products.path, "rider": rider,
+        info = {"dataset": self.dataset, "dataset_identity": products.dataset,
+                "path": portable_path(products.path), "rider": rider,
                 "runs": [r.run_id for r in runs], "sample_rate": float(rate),
                 "source": self.source, "subset": self.subset, "condition": self.condition}
         return runs, info
@@ -381,7 +457,8 @@ def experiment_from_dict(data: dict):
     source = data.pop("source")
     if source == "given":
         return GivenRuns(runs=(), label=data.get("label", "given runs"),
-                         source=data.get("targets", "simulated"), recorded=data.get("digest", ""))
+                         source=data.get("targets", "simulated"),
+                         recorded=data.get("fingerprint"))
     if source not in EXPERIMENTS:
         raise BikeoptInputError("data source", source, f"one of {sorted(EXPERIMENTS)} or "
                                 "'given'")

@@ -2,10 +2,25 @@
 
 from __future__ import annotations
 
-import hashlib
+import functools
 from dataclasses import dataclass, field
 
-import numpy as np
+from bikeopt.data.fingerprint import fingerprint, set_fingerprint
+
+
+def runs_fingerprint(runs) -> dict:
+    """Set fingerprint of fit runs' disturbances and targets (:mod:`bikeopt.data.fingerprint`).
+
+    Parameters
+    ----------
+    runs : sequence of FitRun
+
+    Returns
+    -------
+    dict
+        As :func:`bikeopt.data.fingerprint.set_fingerprint`.
+    """
+    return set_fingerprint(fingerprint({"w": r.w, **r.targets}) for r in runs)
 
 
 @dataclass(frozen=True, eq=False)
@@ -20,37 +35,31 @@ class GivenRuns:
         What they are, for results.
     source : str
         ``measured``, ``nonparametric`` or ``simulated``: what the targets are.
-    recorded : str
-        The digest of runs no longer in memory (a problem read back from a result).
+    recorded : dict or None
+        The fingerprint of runs no longer in memory (a problem read back from a result).
     """
 
     runs: tuple = field(default=())
     label: str = "given runs"
     source: str = "simulated"
-    recorded: str = ""
+    recorded: dict | None = None
 
     def describe(self) -> str:
         """One line for tables and reports."""
         return f"{self.label} ({len(self.runs)} runs, {self.source} targets)"
 
-    @property
-    def digest(self) -> str:
-        """SHA-256 of every run's disturbance and targets."""
-        if not self.runs and self.recorded:
-            return self.recorded
-        h = hashlib.sha256()
-        for r in self.runs:
-            h.update(r.run_id.encode())
-            for name in ("w", *sorted(r.targets)):
-                h.update(name.encode())
-                h.update(np.ascontiguousarray(r.w if name == "w" else r.targets[name],
-                                              dtype=float).tobytes())
-        return h.hexdigest()
+    @functools.cached_property
+    def fingerprint(self) -> dict | None:
+        """Fingerprint of every run's disturbance and targets, or the recorded one.
+
+        As :func:`runs_fingerprint`; None for runs read back from a record without one.
+        """
+        return runs_fingerprint(self.runs) if self.runs else self.recorded
 
     def to_dict(self) -> dict:
-        """Label, source, run ids and digest (the arrays themselves are not stored)."""
+        """Label, source, run ids and fingerprint (the arrays themselves are not stored)."""
         return {"source": "given", "label": self.label, "targets": self.source,
-                "runs": [r.run_id for r in self.runs], "digest": self.digest}
+                "runs": [r.run_id for r in self.runs], "fingerprint": self.fingerprint}
 
     def prepare(self, progress: bool | None = None) -> None:
         """Nothing to prepare.
@@ -80,4 +89,4 @@ class GivenRuns:
         """
         return list(self.runs), {"source": self.source, "label": self.label,
                                  "runs": [r.run_id for r in self.runs],
-                                 "sample_rate": float(rate), "digest": self.digest}
+                                 "sample_rate": float(rate), "fingerprint": self.fingerprint}

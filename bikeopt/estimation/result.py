@@ -16,7 +16,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.settings import FitSettings
 from bikeopt.io import write_json
-from bikeopt.runtime import code_identity
+from bikeopt.runtime import blas_kernels, code_identity
 
 NAN_FIELDS = ("cv_thesis", "cv_asymptotic", "std_asymptotic", "std_thesis", "vaf")
 """Fields whose values may be NaN (stored as null in JSON)."""
@@ -25,11 +25,13 @@ NAN_FIELDS = ("cv_thesis", "cv_asymptotic", "std_asymptotic", "std_thesis", "vaf
 def versions() -> dict:
     """Versions of bikeopt and the libraries that shape its numbers.
 
-    ``bikeopt_code`` is :func:`bikeopt.runtime.code_identity` (version and source digest).
+    ``bikeopt_code`` is :func:`bikeopt.runtime.code_identity` (version and source digest),
+    ``blas`` :func:`bikeopt.runtime.blas_kernels` (the CPU kernel shapes the last bits).
     """
     return {"bikeopt": __version__, "bikeopt_code": code_identity(),
             "casadi": casadi.__version__, "numpy": numpy.__version__,
-            "scipy": scipy.__version__, "python": platform.python_version()}
+            "scipy": scipy.__version__, "python": platform.python_version(),
+            "blas": blas_kernels()}
 
 
 def clean(obj):

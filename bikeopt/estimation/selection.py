@@ -31,7 +31,7 @@ from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.crossval import cross_validate, paired, run_folds
 from bikeopt.estimation.evidence import BANDWIDTHS, criteria, evidence_of, inflation
 from bikeopt.estimation.fit import fit
-from bikeopt.estimation.given import GivenRuns
+from bikeopt.estimation.given import GivenRuns, runs_fingerprint
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.result import FitResult, clean, versions
 from bikeopt.estimation.settings import FitSettings
@@ -129,7 +129,8 @@ class SelectionResult:
     ratios : dict
         Channel -> ``n_eff / N`` used for every model.
     data : dict
-        Run ids, samples and digest of the common data.
+        Run ids, samples and fingerprint (:func:`bikeopt.estimation.given.runs_fingerprint`)
+        of the common data.
     settings : SelectionSettings
     problems : tuple of dict
         Every model's problem (:meth:`IdentificationProblem.to_dict`).
@@ -223,7 +224,7 @@ def _cost_of(result: FitResult):
     data = result.problem.data
     if isinstance(data, GivenRuns) and not data.runs:
         raise BikeoptInputError("data", result.problem.name, "runs in memory (a result read "
-                                "back from JSON keeps only the digest of given runs: fit its "
+                                "back from JSON keeps only the fingerprint of given runs: fit its "
                                 "problem again)")
     return result.problem.build()[0]
 
@@ -367,7 +368,8 @@ def _rank(rows, cvs, labels, settings, results, costs, ref, ratios, folds) -> Se
             statements.append(f"note: cross-validation ranks {cv_best} first")
     runs = costs[0].runs
     data = {"runs": [r.run_id for r in runs], "samples": int(costs[0].n_samples),
-            "digest": _data_key(costs[0])[0], "folds": [list(f) for f in folds or ()]}
+            "fingerprint": runs_fingerprint(runs),
+            "folds": [list(f) for f in folds or ()]}
     provenance = {"versions": versions(), "seed": settings.seed,
                   "fit_seeds": {lab: r.settings.seed for lab, r in zip(labels, results,
                                                                         strict=True)}}

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from bikeopt import __version__
-from bikeopt.data.identity import dataset_digest
+from bikeopt.data.fingerprint import arrays_fingerprint
+from bikeopt.data.identity import dataset_identity
 from bikeopt.data.resample import resample_columns, resample_time
 from bikeopt.errors import BikeoptInputError
 from bikeopt.io import atomic_write_bytes, atomic_write_text
@@ -105,11 +106,11 @@ def provenance(dataset, settings, digest: str | None = None) -> dict:
     ----------
     dataset : Dataset
         The dataset analysed (its path, kind, sample rate, number of runs and, when loaded
-        from a folder, the SHA-256 of its manifest and its content digest).
+        from a folder, the SHA-256 of its manifest and its identity).
     settings : FirSettings
         The FIR settings (:meth:`~bikeopt.nonparametric.identify.FirSettings.to_json`).
     digest : str, optional
-        The dataset's content digest (:func:`bikeopt.data.identity.dataset_digest`);
+        The dataset's identity (:func:`bikeopt.data.identity.dataset_identity`);
         computed from its folder when not given.
 
     Returns
@@ -121,7 +122,7 @@ def provenance(dataset, settings, digest: str | None = None) -> dict:
         "kind": dataset.kind, "sample_rate": dataset.sample_rate, "runs": len(dataset.runs)}}
     if dataset.path is not None and (Path(dataset.path) / "manifest.json").is_file():
         info["dataset"]["manifest_sha256"] = file_sha256(Path(dataset.path) / "manifest.json")
-        info["dataset"]["digest"] = digest or dataset_digest(dataset.path)
+        info["dataset"]["digest"] = digest or dataset_identity(dataset.path).digest
     info["settings"] = settings.to_json()
     return info
 
@@ -144,7 +145,7 @@ def summary(firset, analysis, dataset, np_rate: float, digest: str | None = None
     np_rate : float
         Sample rate of ``nonparametric.npz`` [Hz], recorded in the summary.
     digest : str, optional
-        The dataset's content digest.
+        The dataset's identity.
 
     Returns
     -------
@@ -256,21 +257,31 @@ def write_results(out, firset, analysis, dataset, np_rate: float | None = 200.0,
     np_rate : float or None
         Rate of the stored non-parametric outputs [Hz]; None: the data's rate.
     digest : str, optional
-        The dataset's content digest, if already known.
+        The dataset's identity, if already known.
 
     Returns
     -------
     dict
         Paths written, by role.
+
+    Notes
+    -----
+    ``fir.json`` records the fingerprints of both archives
+    (:func:`bikeopt.data.fingerprint.arrays_fingerprint`), which fits store to tell, within
+    floating-point tolerance, whether results computed again elsewhere are the same.
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BikeoptInputError("--out", str(out), "a folder (it is a file)", "bikeopt fir")
     np_rate = float(np_rate or firset.sample_rate)
     paths = {"summary": out / SUMMARY, "irfs": out / IRFS, "nonparametric": out / NONPARAMETRIC}
-    write_npz(paths["irfs"], irf_arrays(firset, analysis))
-    write_npz(paths["nonparametric"], nonparametric_arrays(analysis, dataset, np_rate))
+    irfs = irf_arrays(firset, analysis)
+    outputs = nonparametric_arrays(analysis, dataset, np_rate)
+    write_npz(paths["irfs"], irfs)
+    write_npz(paths["nonparametric"], outputs)
     content = summary(firset, analysis, dataset, np_rate, digest)
+    content["fingerprint"] = {"irfs": arrays_fingerprint(irfs),
+                              "nonparametric": arrays_fingerprint(outputs)}
     # The summary goes last: its presence means the arrays it describes are complete, and
     # their hashes let a reader notice a file that changed afterwards.
     content["files"] = {role: {"file": paths[role].name, "sha256": file_sha256(paths[role])}

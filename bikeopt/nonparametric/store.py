@@ -1,12 +1,20 @@
 """FIR results as a verified, content-addressed product, and the folders ``bikeopt fir`` writes.
 
 A folder of FIR results (``fir.json``, ``irfs.npz``, ``nonparametric.npz``, see
-:mod:`bikeopt.nonparametric.results`) records in ``fir.json`` the content digest of the dataset
-it was computed from (:func:`bikeopt.data.identity.dataset_digest`) and the SHA-256 of each of
-its arrays. :class:`FirResults` opens such a folder and checks each array file against its
-recorded hash when it is first read, so a truncated or edited file is named, never used.
+:mod:`bikeopt.nonparametric.results`) records in ``fir.json`` the identity of the dataset it
+was computed from (:func:`bikeopt.data.identity.dataset_identity`), the SHA-256 of each of its
+arrays and their fingerprints. :class:`FirResults` opens such a folder and checks each array
+file against its recorded hash when it is first read, so a truncated or edited file is named,
+never used.
 
-:func:`fir_results` is the cached route: the product ``fir`` keyed by the dataset digest, the
+A folder is not identified by the bytes of ``fir.json`` (they differ on every machine that
+computes the results again: the arrays' bytes depend on the CPU's BLAS kernel) but by
+:attr:`FirResults.identity`, what the results are of: the dataset's identity, the settings and
+every discrete outcome (which runs were excluded, which rider is the median of each group),
+the same wherever the same data are analysed with the same settings. Their floating-point part
+is compared within a tolerance through :attr:`FirResults.fingerprint`. Fits record both.
+
+:func:`fir_results` is the cached route: the product ``fir`` keyed by the dataset identity, the
 :class:`~bikeopt.nonparametric.identify.FirSettings` and the rate of the stored outputs.
 """
 
@@ -20,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bikeopt.data.identity import dataset_digest
+from bikeopt.data.fingerprint import arrays_fingerprint
+from bikeopt.data.identity import dataset_identity
 from bikeopt.data.loader import load_dataset
 from bikeopt.data.resample import settings as resampler_settings
 from bikeopt.errors import BikeoptInputError
@@ -42,14 +51,10 @@ class FirResults:
     folder : Path
     summary : dict
         The parsed ``fir.json``.
-    digest : str
-        SHA-256 of ``fir.json``'s bytes: it records the settings, the dataset and each array
-        file's SHA-256 (checked when read), so it identifies the results whole.
     """
 
     folder: Path
     summary: dict
-    digest: str = ""
     _checked: set = field(default_factory=set, init=False, repr=False, compare=False)
 
     @classmethod
@@ -60,7 +65,7 @@ class FirResults:
         ----------
         folder : str or Path
         dataset : str, optional
-            Content digest the results must come from (refused otherwise).
+            Dataset identity the results must come from (refused otherwise).
 
         Returns
         -------
@@ -82,14 +87,60 @@ class FirResults:
                                     ) from None
         if dataset is not None and recorded != dataset:
             raise BikeoptInputError("fir", str(folder), f"FIR results of the dataset fitted "
-                                    f"(content digest {dataset[:16]}...); these come from "
+                                    f"(identity {dataset[:16]}...); these come from "
                                     f"{(recorded or 'an unrecorded dataset')[:16]}...")
-        return cls(folder, summary, hashlib.sha256(raw).hexdigest())
+        return cls(folder, summary)
 
     @property
     def dataset_digest(self) -> str | None:
-        """Content digest of the dataset the results were computed from."""
+        """Identity of the dataset the results were computed from."""
         return self.summary["dataset"].get("digest")
+
+    @property
+    def identity(self) -> str:
+        """SHA-256 of what the results are of: dataset, settings and discrete outcomes.
+
+        The dataset's identity, the FIR settings, the IRF taps and step, the rate of the
+        non-parametric outputs, and per run whether it was excluded, per group its median
+        rider and eligible riders. Numbers computed in floating point (VAFs, scores, solver
+        iterations) are left out; their agreement is :attr:`fingerprint`'s.
+        """
+        s = self.summary
+        record = {"dataset": s["dataset"].get("digest"), "settings": s.get("settings"),
+                  "taps": s.get("taps"), "dt": s.get("dt"),
+                  "np_rate": (s.get("nonparametric") or {}).get("sample_rate"),
+                  "np_runs": (s.get("nonparametric") or {}).get("runs"),
+                  "runs": [[r.get("run_id"), bool(r.get("excluded"))]
+                           for r in s.get("runs", [])],
+                  "groups": [[g.get("subset"), g.get("condition"), g.get("median_rider"),
+                              g.get("eligible_riders")] for g in s.get("groups", [])]}
+        text = json.dumps(record, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    @property
+    def fingerprint(self) -> dict:
+        """Fingerprints of ``irfs.npz`` and ``nonparametric.npz`` (as ``fir.json`` records).
+
+        Results written before fingerprints were recorded get them computed from the files.
+
+        Returns
+        -------
+        dict
+            ``{"irfs": ..., "nonparametric": ...}``, each as
+            :func:`bikeopt.data.fingerprint.arrays_fingerprint`.
+        """
+        recorded = self.summary.get("fingerprint")
+        if isinstance(recorded, dict) and set(recorded) == {"irfs", "nonparametric"}:
+            return recorded
+        out = {}
+        for role, name in (("irfs", IRFS), ("nonparametric", NONPARAMETRIC)):
+            try:
+                with np.load(self.file(name)) as data:
+                    out[role] = arrays_fingerprint({k: data[k] for k in data.files})
+            except (OSError, ValueError) as exc:
+                raise BikeoptInputError("file", str(self.folder / name), f"a readable {name} "
+                                        f"({type(exc).__name__}: {exc})") from None
+        return out
 
     def file(self, name: str) -> Path:
         """Path of one of the array files, checked against its recorded SHA-256 once.
@@ -184,7 +235,8 @@ def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: floa
     progress : bool, optional
         Progress bar while the FIR step runs; default: when stderr is a terminal.
     digest : str, optional
-        The dataset's content digest, if already known.
+        The dataset's identity (:func:`bikeopt.data.identity.dataset_identity`), if already
+        known.
     log : file, optional
         Where computing the FIR step is announced (default stderr).
 
@@ -193,7 +245,7 @@ def fir_results(dataset_path, settings: FirSettings | None = None, np_rate: floa
     FirResults
     """
     settings = settings or FirSettings()
-    digest = digest or dataset_digest(dataset_path)
+    digest = digest or dataset_identity(dataset_path).digest
     inputs = {"dataset": digest, "settings": settings.to_json(), "np_rate": float(np_rate),
               "resampler": resampler_settings()}
 

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
 
+from bikeopt.portable import resolve_path
 from bikeopt.thesis.conditions import DESCRIPTIONS
 
 ORDER = ("thesis", "oe-nonparametric", "oe-measured")
@@ -29,8 +29,8 @@ GENERATING = {"vdrop_lateral": ("haptics-on",), "cocontraction_steering": None}
 
 def _truth_file(result) -> dict:
     """``truth.json`` of the dataset a result was fitted to ({} if it has none)."""
-    path = result.diagnostics.get("data", {}).get("path")
-    file = Path(path) / "truth.json" if path else None
+    path = resolve_path(result.diagnostics.get("data", {}).get("path"))
+    file = path / "truth.json" if path else None
     return json.loads(file.read_text()) if file is not None and file.is_file() else {}
 
 

@@ -186,8 +186,8 @@ def plan(problems=None, out="results/reproduction", only=None, changes=None,
 
 
 
-def collect(p: Plan) -> dict:
-    """Valid stored results of every part, fitted to the data as it is now.
+def checks(p: Plan) -> dict:
+    """The state of every task's stored fit, against the data as they are now.
 
     Parameters
     ----------
@@ -197,22 +197,61 @@ def collect(p: Plan) -> dict:
     Returns
     -------
     dict
-        ``stem -> [(task, FitResult)]`` in task order.
+        ``stem -> [(task, Check)]`` in task order (:meth:`TaskStore.check`).
     """
     tasks = prepare_data(p.tasks)
-    found = {}
+    out = {}
     for part in p.parts:
         store = TaskStore(p.folder(part))
-        rows = []
-        for t in tasks:
-            if Path(t.source).stem != part.stem:
-                continue
-            check = store.check(t, *((t.products.dataset, t.products.fir_digest)
-                                     if t.products else (None, None)))
-            if check.state == "done":
-                rows.append((t, check.result))
-        found[part.stem] = rows
-    return found
+        out[part.stem] = [(t, store.check(t, t.products)) for t in tasks
+                          if Path(t.source).stem == part.stem]
+    return out
+
+
+def collect(p: Plan, checked: dict | None = None) -> dict:
+    """Valid stored results of every part, fitted to the data as it is now.
+
+    Parameters
+    ----------
+    p : Plan
+        The reproduction (:func:`plan`).
+    checked : dict, optional
+        From :func:`checks` (computed now if not given).
+
+    Returns
+    -------
+    dict
+        ``stem -> [(task, FitResult)]`` in task order.
+    """
+    checked = checks(p) if checked is None else checked
+    return {stem: [(t, c.result) for t, c in rows if c.state == "done"]
+            for stem, rows in checked.items()}
+
+
+def status(checked: dict) -> list[str]:
+    """How many stored fits are current, and why the others are not.
+
+    Parameters
+    ----------
+    checked : dict
+        From :func:`checks`.
+
+    Returns
+    -------
+    list of str
+        The total, then one line per reason (with how many fits and an example).
+    """
+    rows = [(t, c) for part in checked.values() for t, c in part]
+    current = sum(c.state == "done" for _, c in rows)
+    lines = [f"{current} of {len(rows)} fits stored and current (fitted by this bikeopt code "
+             "to these data, within floating-point tolerance)"]
+    reasons = defaultdict(list)
+    for t, c in rows:
+        if c.state != "done":
+            reasons[f"{c.state}: {c.reason}" if c.reason else c.state].append(t.task_id)
+    for reason, ids in sorted(reasons.items(), key=lambda kv: -len(kv[1])):
+        lines.append(f"  {len(ids)} {reason} (e.g. {ids[0]})")
+    return lines
 
 
 def run(p: Plan, spec: ExecutorSpec | None = None, resume: bool = True, progress: bool = True,
