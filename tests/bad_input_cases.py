@@ -322,6 +322,14 @@ CASES = [
     Case("manifest-nested-100000-deep", ("data", "check", "{data}"),
          ("manifest", "manifest.json", "nested"), manifest_text("[" * 100_000 + "]" * 100_000),
          data=True),
+    # An unknown key of a channel is named (before: "expected an object with 'name' and 'unit'",
+    # which it was).
+    Case("manifest-channel-unknown-key", ("data", "check", "{data}"),
+         ("channels[2]", "['colour']", "only the keys ['name', 'unit']"),
+         manifest_edit(lambda obj: obj["channels"][2].update(colour="red")), data=True),
+    Case("manifest-channel-missing-unit", ("data", "check", "{data}"),
+         ("channels[2].unit", "'missing'", "a value"),
+         manifest_edit(lambda obj: obj["channels"][2].pop("unit")), data=True),
     # Datasets: one file twice, links out of the folder, implausible values.
     Case("dataset-dot-path-twice", ("data", "check", "{data}"),
          ("runs[2].file", "runs/", "a file of its own"), manifest_edit(duplicate_with_dot),

@@ -44,6 +44,7 @@ from bikeopt.limits import plausible_limit
 MANIFEST = "manifest.json"
 RUN_SUFFIXES = (".csv", ".npy")
 _RUN_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+_CHANNEL_KEYS = ("name", "unit")
 _REQUIRED_RUN_KEYS = ("run_id", "file", "rider", "speed", "condition", "perturbation",
                       "subset", "n_samples")
 
@@ -289,9 +290,15 @@ def _parse_channels(value, kind: str, where: str) -> tuple:
         raise BikeoptInputError("channels", value, "a list of {name, unit} objects", where)
     out = []
     for i, ch in enumerate(value):
-        if not isinstance(ch, dict) or set(ch) != {"name", "unit"}:
+        if not isinstance(ch, dict):
             raise BikeoptInputError(f"channels[{i}]", ch, "an object with 'name' and 'unit'",
                                     where)
+        unknown = sorted(set(ch) - set(_CHANNEL_KEYS), key=str)
+        if unknown:
+            raise BikeoptInputError(f"channels[{i}]", unknown,
+                                    f"only the keys {list(_CHANNEL_KEYS)}", where)
+        for key in _CHANNEL_KEYS:
+            _get(ch, key, where, f"channels[{i}].")
         out.append((_text(ch["name"], f"channels[{i}].name", where),
                     _text(ch["unit"], f"channels[{i}].unit", where)))
     names = [n for n, _ in out]
