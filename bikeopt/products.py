@@ -15,24 +15,27 @@ every file). :func:`obtain` returns a product only after checking that record an
 hash; a product that does not verify (a truncated file, an edit, a half-copied folder) is
 rebuilt, with a message naming it, and never used. Products are built in a temporary folder and
 renamed into place, so a killed build leaves nothing that looks complete, and two processes
-building the same product at once both end with one verified copy.
+building the same product at once both end with one verified copy. A temporary's name records
+its process and machine (:mod:`bikeopt.temporaries`); the next :func:`obtain` of its kind on
+that machine removes it once the process is gone. A read-only cache serves verified products
+(the hash memo then stays in memory); building into it raises one ``CacheUnwritableError``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import hashlib
 import json
 import os
-import shutil
 import sys
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from bikeopt import temporaries
 from bikeopt.errors import BikeoptInputError
-from bikeopt.runtime import cache_root, code_identity
+from bikeopt.runtime import cache_root, code_identity, unwritable
 
 RECORD = "product.json"
 """The record of a product folder."""
@@ -120,6 +123,7 @@ def _hash_file(path: str, *identity) -> str:
 
 _MEMO: dict = {}
 _MEMO_DIRTY: set = set()
+_MEMO_UNWRITABLE: set = set()
 
 
 def _memo_path() -> Path:
@@ -137,19 +141,28 @@ def _memo() -> dict:
 
 
 def save_hash_memo() -> None:
-    """Write the hashes computed by this process into the cross-process memo (atomically)."""
+    """Write the hashes computed by this process into the cross-process memo (atomically).
+
+    The memo only saves time: where it cannot be written (a read-only or full cache) the
+    hashes stay in this process's memory and nothing fails.
+    """
     path = _memo_path()
-    if not _MEMO_DIRTY or path not in _MEMO:
+    if not _MEMO_DIRTY or path not in _MEMO or path in _MEMO_UNWRITABLE:
         return
     try:
         on_disk = dict(json.loads(path.read_text()))
     except (OSError, ValueError, TypeError):
         on_disk = {}
     on_disk.update({k: _MEMO[path][k] for k in _MEMO_DIRTY if k in _MEMO[path]})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    tmp.write_text(json.dumps(on_disk))
-    os.replace(tmp, path)
+    tmp = temporaries.temporary_path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(on_disk))
+        os.replace(tmp, path)
+    except OSError:
+        _MEMO_UNWRITABLE.add(path)  # not again in this process: each try costs a failed write
+        temporaries.remove(tmp)
+        return
     _MEMO_DIRTY.clear()
 
 
@@ -276,9 +289,19 @@ def _seal(tmp: Path, kind: str, key: str, inputs: dict) -> None:
     (tmp / RECORD).write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
 
 
+def _cache_fault(exc: OSError, tmp: Path) -> bool:
+    """Whether an error of a product's ``make`` is the cache's (writing it), not the inputs'."""
+    if exc.errno in (errno.EROFS, errno.ENOSPC, errno.EDQUOT):
+        return True
+    return any(f and os.path.abspath(f).startswith(os.path.abspath(tmp) + os.sep)
+               for f in (exc.filename, exc.filename2))
+
+
 def obtain(kind: str, inputs: dict, make, *, root=None, describe: str = "",
            log=None) -> Product:
     """The verified product of ``kind`` made from ``inputs``, built with ``make`` if needed.
+
+    Dead temporaries of killed builds of this kind are removed first (said on ``log``).
 
     Parameters
     ----------
@@ -292,34 +315,50 @@ def obtain(kind: str, inputs: dict, make, *, root=None, describe: str = "",
     describe : str
         What the product is, for messages.
     log : file, optional
-        Where a rebuild of a product that did not verify is reported (default stderr).
+        Where rebuilds and removed temporaries are reported (default stderr).
 
     Returns
     -------
     Product
+
+    Raises
+    ------
+    bikeopt.runtime.CacheUnwritableError
+        When the product must be built and the cache folder cannot take it.
     """
     key = product_key(kind, inputs)
     folder = folder_of(kind, key, root)
+    what = describe or f"the {kind} product"
+    _sweep(folder.parent, log)
     product, reason = verify(folder, kind, key)
     if product is not None:
         save_hash_memo()
         return product
     if reason != "missing":
-        print(f"bikeopt: {describe or kind} at {folder} does not verify ({reason}); "
-              "rebuilding it", file=log or sys.stderr)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = folder.with_name(f".{folder.name}.tmp{os.getpid()}-{uuid.uuid4().hex[:8]}")
-    tmp.mkdir()
+        print(f"bikeopt: {what} at {folder} does not verify ({reason}); rebuilding it",
+              file=log or sys.stderr)
+    cache = Path(root or cache_root())
+    tmp = temporaries.temporary_path(folder)
     try:
-        make(tmp)
-        _seal(tmp, kind, key, inputs)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        tmp.mkdir()
+    except OSError as exc:
+        raise unwritable(cache, what, exc) from None
+    try:
+        try:
+            make(tmp)
+            _seal(tmp, kind, key, inputs)
+        except OSError as exc:
+            if not _cache_fault(exc, tmp):
+                raise
+            raise unwritable(cache, what, exc) from None
         # Another process may have finished the same product first: keep a copy that verifies.
         if verify(folder, kind, key)[0] is None:
-            _discard(folder)
+            discard(folder)
             with contextlib.suppress(OSError):  # lost a race with an identical product
                 os.rename(tmp, folder)
     finally:
-        _discard(tmp)
+        discard(tmp)
     product, reason = verify(folder, kind, key)
     save_hash_memo()
     if product is None:
@@ -328,13 +367,33 @@ def obtain(kind: str, inputs: dict, make, *, root=None, describe: str = "",
     return product
 
 
-def _discard(folder: Path) -> None:
-    """Remove a folder (moved aside first, so a reader never sees it half-deleted)."""
+_SWEPT: set = set()
+
+
+def _sweep(kind_folder: Path, log) -> None:
+    """Remove dead temporaries of a kind's folder and of the memo's, once per process."""
+    for folder in {kind_folder, kind_folder.parent} - _SWEPT:
+        _SWEPT.add(folder)
+        if removed := temporaries.remove_dead(folder):
+            print(f"bikeopt: removed {len(removed)} temporary folder(s) or file(s) of killed "
+                  f"builds from {folder} ({sum(n for _, n in removed) / 1e6:.1f} MB)",
+                  file=log or sys.stderr)
+
+
+def discard(folder) -> None:
+    """Remove a product folder (moved aside first, so a reader never sees it half-deleted).
+
+    Parameters
+    ----------
+    folder : str or Path
+        Nothing happens when it does not exist or cannot be moved.
+    """
+    folder = Path(folder)
     if not folder.exists():
         return
-    aside = folder.with_name(f".{folder.name}.old{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    aside = temporaries.temporary_path(folder, "old")
     try:
         os.rename(folder, aside)
     except OSError:
         return
-    shutil.rmtree(aside, ignore_errors=True)
+    temporaries.remove(aside)

@@ -3,7 +3,8 @@
 One place for the process-wide facts:
 
 - the cache folder (:func:`cache_root`): ``$BIKEOPT_CACHE`` if set, else ``~/.cache/bikeopt``;
-  generated datasets, data products and compiled step maps live below it;
+  generated datasets, data products and compiled step maps live below it, and a cache that
+  cannot take a new product gives one :class:`CacheUnwritableError` (:func:`unwritable`);
 - BLAS threads (:func:`single_blas_thread`): bikeopt's arrays are long vectors where a threaded
   BLAS only adds overhead (a 12,000-sample dot product took 11 ms instead of 2 us on a loaded
   2-core machine), and bikeopt parallelises over processes instead. The ``bikeopt`` command sets
@@ -16,12 +17,14 @@ One place for the process-wide facts:
 
 from __future__ import annotations
 
+import errno
 import functools
 import hashlib
 import os
 from pathlib import Path
 
 from bikeopt import __version__
+from bikeopt.errors import BikeoptInputError
 
 CACHE_VARIABLE = "BIKEOPT_CACHE"
 """Environment variable naming the cache folder."""
@@ -39,6 +42,52 @@ def cache_root() -> Path:
         Not created here; the writers create what they need below it.
     """
     return Path(os.environ.get(CACHE_VARIABLE) or Path.home() / ".cache" / "bikeopt")
+
+
+class CacheUnwritableError(BikeoptInputError):
+    """The cache folder cannot take a product being built (read-only, not ours, or full).
+
+    Made by :func:`unwritable`; its field is ``cache`` and its value the cache folder.
+
+    Parameters
+    ----------
+    field : str
+        ``cache``.
+    value : object
+        The cache folder.
+    expected : str
+        What the cache must be, with the reason and how to choose another.
+    where : str, optional
+        Context prefixed to the message.
+    """
+
+
+def unwritable(cache, what: str, exc: OSError, advise: bool = True) -> CacheUnwritableError:
+    """The one error of a cache that cannot take ``what``, naming the cache and the reason.
+
+    Parameters
+    ----------
+    cache : str or Path
+        The cache folder.
+    what : str
+        The product, e.g. ``the FIR results of data/lateral``.
+    exc : OSError
+        What writing gave.
+    advise : bool
+        Say how to use another cache folder (not when the folder itself is the task).
+
+    Returns
+    -------
+    CacheUnwritableError
+    """
+    reason = f"{type(exc).__name__}: [Errno {exc.errno}] {exc.strerror or exc}"
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return CacheUnwritableError("cache", str(cache), f"a cache folder with room for {what} "
+                                    f"({reason}); free space ('bikeopt cache --prune' removes "
+                                    f"superseded products) or set {CACHE_VARIABLE} to another")
+    advice = f"; set {CACHE_VARIABLE} to one" if advise else ""
+    return CacheUnwritableError("cache", str(cache), f"a writable cache folder for {what} "
+                                f"({reason}){advice}")
 
 
 def single_blas_thread(environ: dict | None = None) -> dict:

@@ -18,7 +18,8 @@ from setuptools import find_packages
 ROOT = Path(__file__).resolve().parents[1]
 
 BASE = {"bikeopt", "bikeopt.errors", "bikeopt.io", "bikeopt.limits", "bikeopt.runtime",
-        "bikeopt.parallel", "bikeopt.products", "bikeopt.thesis", "bikeopt.thesis.published"}
+        "bikeopt.parallel", "bikeopt.products", "bikeopt.temporaries", "bikeopt.cache",
+        "bikeopt.thesis", "bikeopt.thesis.published"}
 LAYERS = [("base", None), ("model", "bikeopt.model"), ("loop", "bikeopt.loop"),
           ("data", ("bikeopt.data", "bikeopt.nonparametric", "bikeopt.sensors")),
           ("estimation", "bikeopt.estimation"), ("plots", "bikeopt.plots"),

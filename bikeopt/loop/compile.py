@@ -6,8 +6,8 @@ time); the source is hashed together with the compiler command and CasADi's vers
 with ``gcc -O2`` into a verified cache product (:mod:`bikeopt.products`) and loaded with ctypes.
 Identical maps (the same model structure) therefore compile once per machine; later runs and
 worker processes load the library in milliseconds. Without a C
-compiler (or with ``BIKEOPT_NO_COMPILE=1``) the functions run in CasADi's virtual machine: slower,
-and bikeopt says so once.
+compiler (or with ``BIKEOPT_NO_COMPILE=1``), and for a map missing from a cache that cannot be
+written, the functions run in CasADi's virtual machine: slower, and bikeopt says so once.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pathlib import Path
 import casadi as ca
 
 from bikeopt.products import obtain
+from bikeopt.runtime import CacheUnwritableError
 
 FLAGS = ("-O2", "-shared", "-fPIC")
 _warned = False
@@ -67,7 +68,8 @@ def build_library(source: str, name: str, cc: str) -> Path | None:
     Returns
     -------
     Path or None
-        The library, or None when compilation failed (with one warning).
+        The library, or None when compilation failed or the cache cannot take it (with one
+        warning).
     """
     inputs = {"source_sha256": hashlib.sha256(source.encode()).hexdigest(), "compiler": cc,
               "flags": list(FLAGS), "casadi": ca.__version__, "name": name}
@@ -85,6 +87,9 @@ def build_library(source: str, name: str, cc: str) -> Path | None:
         product = obtain("compiled", inputs, make, describe=f"the compiled step map {name}")
     except CompileError as exc:
         _warn_once(f"compiling {name} failed ({exc})")
+        return None
+    except CacheUnwritableError as exc:  # a read-only cache still serves the maps it has
+        _warn_once(f"{exc}")
         return None
     return product.path(f"{name}.so")
 
