@@ -41,7 +41,8 @@ def register(sub) -> None:
                    help="a dask.distributed scheduler address, or 'local'")
     p.add_argument("--no-resume", action="store_true",
                    help="compute every replicate again")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint="rerun with the same options (without --no-resume) "
+                   "to continue")
 
 
 def run(args) -> int:

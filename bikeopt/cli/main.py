@@ -1,8 +1,9 @@
 """Entry point of the ``bikeopt`` command.
 
 Each subcommand lives in its own module of :mod:`bikeopt.cli` with ``register(subparsers)``
-(adds its parser and sets ``func``). Bad input raises :class:`~bikeopt.errors.BikeoptInputError`,
-printed here as a one-line error with exit status 2.
+(adds its parser and sets ``func``, and ``resume_hint`` where a rerun continues an interrupted
+run). Bad input raises :class:`~bikeopt.errors.BikeoptInputError`, printed here as a one-line
+error with exit status 2; Ctrl-C and broken pipes end as :mod:`bikeopt.cli.exits` says.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import re  # noqa: E402
 import sys  # noqa: E402
 
 from bikeopt import __version__  # noqa: E402
+from bikeopt.cli import exits  # noqa: E402
 from bikeopt.errors import BikeoptError  # noqa: E402
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
@@ -89,20 +91,31 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: the subcommand's, 2 after a :class:`~bikeopt.errors.BikeoptError` (printed
-        as ``bikeopt <cmd>: error: ...``), 0 when the output pipe was closed early.
+        Exit status: the subcommand's; 2 after a :class:`~bikeopt.errors.BikeoptError`
+        (printed as ``bikeopt <cmd>: error: ...``); 130 after Ctrl-C (one line); 141, quietly,
+        when stdout's reader has gone; 1 after a broken pipe that is not stdout's.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(_subcommand(argv))
-    args = parser.parse_args(argv)
+    command, hint = _subcommand(argv) or "", ""
     try:
-        return int(args.func(args) or 0)
+        parser = build_parser(_subcommand(argv))
+        args = parser.parse_args(argv)
+        command, hint = args.command, getattr(args, "resume_hint", "")
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # output still buffered fails here, not in the interpreter's exit
+        return status
     except BikeoptError as exc:
-        print(f"bikeopt {args.command}: error: {exc}", file=sys.stderr)
+        print(f"bikeopt {command}: error: {exc}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # output piped into head and friends
-        sys.stderr.close()
-        return 0
+    except KeyboardInterrupt:
+        print(exits.interrupted_line(command, hint), file=sys.stderr)
+        return exits.INTERRUPTED
+    except BrokenPipeError as exc:
+        if exits.stdout_is_broken():  # output piped into head and friends
+            exits.silence_stdout()
+            return exits.BROKEN_STDOUT
+        print(exits.broken_pipe_line(command, exc), file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ def register(sub) -> None:
                    "report's recovery section (three times the fits)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint="rerun without --no-resume to continue")
 
 
 def run(args) -> int:

@@ -102,7 +102,7 @@ def register(sub) -> None:
                    "(tcp://host:8786), or on a LocalCluster started for the run ('local')")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint="rerun with --resume to continue")
 
 
 def tasks_of(args):
