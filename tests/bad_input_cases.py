@@ -205,6 +205,38 @@ def not_created(path):
     return check
 
 
+def no_work(work, result):
+    """Refused before any work: no data prepared (the cache is untouched), nothing printed."""
+    assert not (work.parent / "cache").exists(), "data were prepared before the refusal"
+    assert result.stdout == ""
+
+
+# --- output folders that are bikeopt's alone (issue 22, item 5) -------------------------------
+
+USERS_FILES = ("table_summary.csv", "table_mine.md", "report.md", "batch.json",
+               "figures/gains_vs_speed_talk.png", "fits/vdrop_haptics-on_2.8.json")
+"""A user's folder, named like bikeopt's outputs (the issue's report)."""
+
+USERS_FOLDER = steps(*(file(f"DIR/{name}", f"mine: {name}\n") for name in USERS_FILES))
+REFUSED_USERS_FOLDER = ("--out", "'DIR'", "expected a new or empty folder or one bikeopt made",
+                        "it holds 6 files bikeopt did not write: batch.json, "
+                        "figures/gains_vs_speed_talk.png, fits/vdrop_haptics-on_2.8.json, "
+                        "report.md and 2 more", "'bikeopt adopt DIR' marks it")
+TALK = steps(file("talk/gains_vs_speed_mytalk.png", "my figure\n"),
+             file("talk/vaf_boxplot_paper.png", "my figure\n"))
+"""A user's folder of figures named like bikeopt's summary figures."""
+
+
+def marked(name, kind, made_by="bikeopt run"):
+    """A folder with bikeopt's mark of ``kind`` (an empty ledger)."""
+    def make(work):
+        from bikeopt.batch.mark import new_marker, write_marker
+
+        (work / name).mkdir(parents=True, exist_ok=True)
+        write_marker(work / name, new_marker(kind, made_by))
+    return make
+
+
 def passwd_not_echoed(work, result):
     first = Path("/etc/passwd").read_text().split("\n")[0]
     assert first and first not in result.stdout + result.stderr
@@ -404,6 +436,77 @@ CASES = [
          ("--out", MISSING, "does not exist"), problem_file("p.py"), after=not_created(MISSING)),
     Case("run-out-link", ("run", "p.py", "--out", "o"), ("--out", "'o'", "symbolic link"),
          steps(problem_file("p.py"), folder("real"), link("o", "real"))),
+    # Output folders that are bikeopt's alone (issue 22, item 5): a folder without bikeopt's mark
+    # that holds files, subfolders that are links, names bikeopt writes that are links.
+    Case("run-out-users-folder", ("run", "p.py", "--out", "DIR"), REFUSED_USERS_FOLDER,
+         steps(problem_file("p.py"), USERS_FOLDER), after=no_work),
+    Case("reproduce-out-users-folder", ("reproduce", "--only", "D.1", "--out", "DIR"),
+         REFUSED_USERS_FOLDER, USERS_FOLDER, after=no_work),
+    Case("bootstrap-out-users-folder", ("bootstrap", "fit.json", "--out", "DIR"),
+         REFUSED_USERS_FOLDER, steps(file("fit.json", "{}"), USERS_FOLDER), after=no_work),
+    Case("run-out-one-file", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR'", "it holds 1 file bikeopt did not write: notes/today.txt;"),
+         steps(problem_file("p.py"), file("DIR/notes/today.txt"), folder("DIR/empty")),
+         after=no_work),
+    Case("run-figures-link", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/figures'", "not a symbolic link"),
+         steps(problem_file("p.py"), TALK, link("DIR/figures", "../talk")), after=no_work),
+    Case("run-fits-link", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/fits'", "not a symbolic link"),
+         steps(problem_file("p.py"), file("myfits/zero-delay_haptics-on_2.8.json"),
+               link("DIR/fits", "../myfits")), after=no_work),
+    Case("run-figures-link-in-a-bikeopt-folder", ("run", "p.py", "--out", "DIR", "--resume"),
+         ("--out", "'DIR/figures'", "not a symbolic link"),
+         steps(problem_file("p.py"), marked("DIR", "batch"), TALK,
+               link("DIR/figures", "../talk")), after=no_work),
+    Case("run-lock-link", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/.batch.lock'", "symbolic link"),
+         steps(problem_file("p.py"), file("mine.txt"), link("DIR/.batch.lock", "../mine.txt")),
+         after=no_work),
+    Case("run-fit-name-is-a-link", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/fits/zero-delay_haptics-on_2.8.json'", "symbolic link"),
+         steps(problem_file("p.py"), marked("DIR", "batch"), file("mine.json"),
+               link("DIR/fits/zero-delay_haptics-on_2.8.json", "../../mine.json")),
+         after=no_work),
+    Case("run-table-name-is-a-link", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/table_zero_delay.md'", "symbolic link"),
+         steps(problem_file("p.py"), marked("DIR", "batch"), file("mine.md"),
+               link("DIR/table_zero_delay.md", "../mine.md")), after=no_work),
+    Case("run-out-broken-mark", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/.bikeopt-folder.json'", "valid JSON"),
+         steps(problem_file("p.py"), file("DIR/.bikeopt-folder.json", "{")), after=no_work),
+    Case("run-out-mark-with-absolute-path", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR/.bikeopt-folder.json'", "the mark bikeopt writes",
+          "files['/etc/passwd'] is not a relative path"),
+         steps(problem_file("p.py"), file("DIR/.bikeopt-folder.json", json.dumps(
+             {"format": "bikeopt-folder", "version": 1, "kind": "batch", "pending": {},
+              "files": {"/etc/passwd": "0" * 64}}))), after=no_work),
+    Case("run-out-reproduction-root", ("run", "p.py", "--out", "DIR"),
+         ("--out", "'DIR'", "made for a batch of fits", "bikeopt reproduce made for a "
+          "reproduction's report"),
+         steps(problem_file("p.py"), marked("DIR", "reproduction", "bikeopt reproduce")),
+         after=no_work),
+    Case("bootstrap-out-batch-folder", ("bootstrap", "fit.json", "--out", "DIR"),
+         ("--out", "'DIR'", "made for a bootstrap", "bikeopt run made for a batch of fits"),
+         steps(file("fit.json", "{}"), marked("DIR", "batch")), after=no_work),
+    Case("bootstrap-replicates-link", ("bootstrap", "fit.json", "--out", "DIR"),
+         ("--out", "'DIR/replicates'", "not a symbolic link"),
+         steps(file("fit.json", "{}"), file("mine/chunk_0000.json", "{}"),
+               link("DIR/replicates", "../mine")), after=no_work),
+    Case("reproduce-part-link", ("reproduce", "--only", "D.1", "--out", "DIR"),
+         ("--out", "'DIR/vdrop_no_steer_rate'", "not a symbolic link"),
+         steps(file("elsewhere/table_vdrop.md"), link("DIR/vdrop_no_steer_rate", "../elsewhere")),
+         after=no_work),
+    Case("reproduce-part-figures-link", ("reproduce", "--only", "D.1", "--out", "DIR"),
+         ("--out", "'DIR/vdrop_no_steer_rate/figures'", "not a symbolic link"),
+         steps(TALK, link("DIR/vdrop_no_steer_rate/figures", "../../talk")), after=no_work),
+    Case("reproduce-part-users-folder", ("reproduce", "--only", "D.1", "--out", "DIR"),
+         ("--out", "'DIR/vdrop_no_steer_rate'", "it holds 1 file bikeopt did not write: "
+          "fits/x.json"),
+         steps(marked("DIR", "reproduction", "bikeopt reproduce"),
+               file("DIR/vdrop_no_steer_rate/fits/x.json")), after=no_work),
+    Case("adopt-users-folder", ("adopt", "DIR"),
+         ("DIR", "'DIR'", "none of its 6 files verifies as bikeopt's"), USERS_FOLDER),
     Case("reproduce-out-file", ("reproduce", "--only", "D.1", "--out", "f.txt"),
          ("--out", "'f.txt'", "a folder"), file("f.txt")),
     Case("reproduce-out-missing-root-folder", ("reproduce", "--only", "D.1", "--out",

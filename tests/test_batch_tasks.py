@@ -1,5 +1,6 @@
 """Batch tasks and options without fitting: grid expansion, task ids, input errors, locks."""
 
+import json
 import os
 from pathlib import Path
 
@@ -96,15 +97,32 @@ def test_run_refuses_zero_starts(capsys):
     assert "--starts = '0'; expected a whole number >= 1" in capsys.readouterr().err
 
 
-def test_temporaries_of_dead_processes_are_removed_and_live_ones_kept(tmp_path):
-    store = TaskStore(tmp_path)
-    store.fits.mkdir(parents=True)
-    dead = store.fits / ".a.json.tmp999999999"  # above Linux's largest pid
-    live = store.fits / f".b.json.tmp{os.getpid()}"
-    dead.write_text("{")
-    live.write_text("{")
-    assert store.clean_temporaries() == [dead]
-    assert live.exists() and not dead.exists()
+def test_temporaries_of_killed_writes_are_removed_and_nothing_else(tmp_path):
+    """A write killed after its ledger entry leaves a temporary file; the next opening removes
+    it (its name is the pending file's, its process dead). Files that only look like
+    temporaries, a live process's and those of names bikeopt was not writing stay: before,
+    every ``.*.tmp*`` of a dead or unparsable process id was deleted."""
+    from bikeopt.batch.mark import MARKER
+
+    store = TaskStore(tmp_path / "out")
+    with store.lock():
+        store.save_figure("a", b"png")
+    marker = json.loads((store.out / MARKER).read_text())
+    marker["pending"]["fits/a.json"] = "0" * 64  # a write of fits/a.json in flight ...
+    (store.out / MARKER).write_text(json.dumps(marker))
+    dead = store.fits / ".a.json.tmp999999999-0123abcd"  # ... killed: pid above Linux's largest
+    store.fits.mkdir()
+    kept = {store.fits / f".a.json.tmp{os.getpid()}-0123abcd": "{",  # a live process's
+            store.fits / ".b.json.tmp999999999-0123abcd": "{",  # not pending
+            store.fits / ".a.json.tmp999999999": "{",  # not the form bikeopt writes
+            store.fits / ".notes.tmpx": "mine"}
+    for path, text in {dead: "{", **kept}.items():
+        path.write_text(text)
+    with store.lock():
+        pass
+    assert not dead.exists()
+    assert all(path.read_text() == text for path, text in kept.items())
+    assert json.loads((store.out / MARKER).read_text())["pending"] == {}
 
 
 def test_a_batch_folder_that_cannot_be_made_is_a_named_error(tmp_path):

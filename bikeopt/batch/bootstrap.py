@@ -6,7 +6,10 @@ atomically to ``OUT/replicates/chunk_<k>.json`` with the digest of the bootstrap
 specification; a rerun keeps the chunks of the same specification and computes the rest, so a
 bootstrap killed at any moment loses only the chunks in flight. ``OUT/bootstrap.json`` holds the
 specification (the fit file with its checksums, the fit's problem and settings, the data's
-identity, noise levels, seed), every replicate and the summary.
+identity, noise levels, seed), every replicate and the summary. ``OUT`` is bikeopt's own folder
+(:class:`~bikeopt.batch.folder.OutputFolder`, kind ``bootstrap``): it is refused before any
+work unless new, empty of files or marked by an earlier bootstrap, and a file in it is replaced
+only while it holds what bikeopt wrote there.
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from bikeopt.batch.executors import ExecutorSpec, open_pool
-from bikeopt.batch.store import durable_write
+from bikeopt.batch.folder import OutputFolder
+from bikeopt.batch.mark import check as check_folder
 from bikeopt.batch.tasks import data_identity
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.bootstrap import BootstrapSpec, replicates, summarize
@@ -119,6 +123,7 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
     out = Path(out)
     if out.exists() and not out.is_dir():  # before the work, not when the first chunk is done
         raise BikeoptInputError("out", str(out), "a folder for the bootstrap (this is not one)")
+    check_folder(out, "bootstrap", files=("bootstrap.json",))
     source = fit_source(result, fit_file)
     products = problem.data.prepare()
     fitted = _fitted_digest(result)
@@ -132,11 +137,11 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
     digest = _digest(result, noise, seed, products.dataset)
     job = BootstrapSpec(problem=problem, products=products, theta=tuple(map(float, theta)),
                         noise=noise, seed=seed, ipopt=result.settings.ipopt)
-    folder = out / "replicates"
+    stored = out / "replicates"
     chunks = [list(range(k, min(k + chunk, replicates_n))) for k in range(0, replicates_n, chunk)]
     rows, todo = {}, []
     for k, indices in enumerate(chunks):
-        path = folder / f"chunk_{k:04d}.json"
+        path = stored / f"chunk_{k:04d}.json"
         kept = _read(path, digest, indices) if resume else None
         if kept is None:
             todo.append((k, indices))
@@ -145,7 +150,8 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
     print(f"bikeopt bootstrap: {replicates_n} replicates of {problem.name} "
           f"({len(rows)} kept, {sum(len(i) for _, i in todo)} to compute); remnant "
           f"{noise.remnant_std:.3g} N m", file=log)
-    with open_pool(spec or ExecutorSpec()) as pool:
+    with OutputFolder(out, "bootstrap", log=log).open() as folder, \
+            open_pool(spec or ExecutorSpec()) as pool:
         inflight = {}
         queue = list(todo)
         while queue or inflight:
@@ -156,21 +162,21 @@ def run_bootstrap(result: FitResult, out, replicates_n: int = 200, seed: int = 0
             for future in done:
                 k, indices = inflight.pop(future)
                 chunk_rows = future.result()
-                durable_write(folder / f"chunk_{k:04d}.json", json.dumps(clean(
+                folder.write(f"replicates/chunk_{k:04d}.json", json.dumps(clean(
                     {"digest": digest, "rows": chunk_rows})).encode())
                 rows.update({r["index"]: r for r in chunk_rows})
                 print(f"bikeopt bootstrap: {len(rows)}/{replicates_n} replicates", file=log,
                       flush=True)
-    ordered = [rows[b] for b in range(replicates_n)]
-    summary = summarize(cost.free, theta, ordered)
-    content = clean({"fit": problem.name, "estimator": result.estimator, "seed": seed,
-                     "replicates": replicates_n, "fit_file": source,
-                     "problem": problem.to_dict(), "settings": result.settings.to_dict(),
-                     "data": {"dataset": problem.data.dataset, "path": products.path,
-                              **data_identity(products)},
-                     "noise": noise.to_dict(), "digest": digest,
-                     "summary": summary.to_dict(), "rows": ordered, "versions": versions()})
-    durable_write(out / "bootstrap.json", (json.dumps(content, indent=1) + "\n").encode())
+        ordered = [rows[b] for b in range(replicates_n)]
+        summary = summarize(cost.free, theta, ordered)
+        content = clean({"fit": problem.name, "estimator": result.estimator, "seed": seed,
+                         "replicates": replicates_n, "fit_file": source,
+                         "problem": problem.to_dict(), "settings": result.settings.to_dict(),
+                         "data": {"dataset": problem.data.dataset, "path": products.path,
+                                  **data_identity(products)},
+                         "noise": noise.to_dict(), "digest": digest,
+                         "summary": summary.to_dict(), "rows": ordered, "versions": versions()})
+        folder.write("bootstrap.json", (json.dumps(content, indent=1) + "\n").encode())
     return content
 
 

@@ -3,17 +3,21 @@
 The tables and summary figures of a folder are those of its last batch: files of their
 naming patterns (:data:`PATTERNS`) that the batch did not write (an earlier run's estimator
 suffix, a model no longer fitted, figures of a run with figures that this one skips) are
-removed, so no table or figure shows fits that are no longer there.
+removed, so no table or figure shows fits that are no longer there; but only those bikeopt wrote
+and nobody changed since (:meth:`bikeopt.batch.folder.OutputFolder.remove`): a file of the
+user's own named like them stays.
 """
 
 from __future__ import annotations
 
-import contextlib
+import os
 import sys
 from pathlib import Path
 
-from bikeopt.estimation.tables import write_tables
-from bikeopt.plots import save
+from bikeopt.batch.folder import OutputFolder
+from bikeopt.batch.mark import check
+from bikeopt.estimation.tables import table_texts
+from bikeopt.plots import render
 from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
 
 PATTERNS = ("table_*.csv", "table_*.md", "figures/gains_vs_speed_*.png",
@@ -29,14 +33,16 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
     results : sequence of FitResult
         Finished fits of one batch (any models, conditions and speeds).
     out : str or Path
-        Output folder: ``table_<model>.csv`` / ``.md`` (``table_<model>__<estimator>`` when
-        the fits have several estimators) and ``figures/`` go there.
+        Output folder, bikeopt's own (:class:`~bikeopt.batch.folder.OutputFolder`):
+        ``table_<model>.csv`` / ``.md`` (``table_<model>__<estimator>`` when the fits have
+        several estimators) and ``figures/`` go there.
     figures : bool
         Also draw ``figures/gains_vs_speed_<model>[__<estimator>].png`` (and
         ``vaf_boxplot[__<estimator>].png`` for the cocontraction model) from the fits with a
         converged start.
     log : file
-        Where a figure that cannot be drawn is reported.
+        Where a figure that cannot be drawn, and a file of the user's at one of these names,
+        are reported.
 
     Returns
     -------
@@ -44,38 +50,43 @@ def write_outputs(results, out, figures: bool = True, log=sys.stderr) -> list[Pa
         The files written. Files of :data:`PATTERNS` in ``out`` that are not among them
         (written by an earlier batch) are removed.
     """
-    out = Path(out)
     paths = []
     estimators = sorted({r.estimator for r in results})
-    for model in sorted({r.problem.model for r in results}):
-        for est in estimators:
-            group = [r for r in results if r.problem.model == model and r.estimator == est]
-            if not group:
-                continue
-            # One table and figure per estimator; the name gains the estimator only when a
-            # batch has several.
-            suffix = f"__{est}" if len(estimators) > 1 else ""
-            name = model.replace("-", "_") + suffix
-            paths += write_tables(group, out / f"table_{name}")
-            group = [r for r in group if r.succeeded]  # no estimates, nothing to plot
-            if figures and group:
-                paths += _figure(lambda g=group, m=model: gains_vs_speed(
-                                     g, f"{m}: gains against speed"),
-                                 out / "figures" / f"gains_vs_speed_{name}.png", log)
-                if model == "cocontraction":
-                    paths += _figure(lambda g=group: vaf_boxplot(g),
-                                     out / "figures" / f"vaf_boxplot{suffix}.png", log)
-    remove_stale(out, paths)
+    check(out, "batch", patterns=PATTERNS)  # a link at one of their names: before drawing
+    with OutputFolder(out, "batch", log=log).open() as folder:
+        for model in sorted({r.problem.model for r in results}):
+            for est in estimators:
+                group = [r for r in results if r.problem.model == model and r.estimator == est]
+                if not group:
+                    continue
+                # One table and figure per estimator; the name gains the estimator only when a
+                # batch has several.
+                suffix = f"__{est}" if len(estimators) > 1 else ""
+                name = model.replace("-", "_") + suffix
+                csv, md = table_texts(group)
+                paths += [folder.write(f"table_{name}.csv", csv.encode()),
+                          folder.write(f"table_{name}.md", md.encode())]
+                group = [r for r in group if r.succeeded]  # no estimates, nothing to plot
+                if figures and group:
+                    paths += _figure(folder, lambda g=group, m=model: gains_vs_speed(
+                                         g, f"{m}: gains against speed"),
+                                     f"figures/gains_vs_speed_{name}.png", log)
+                    if model == "cocontraction":
+                        paths += _figure(folder, lambda g=group: vaf_boxplot(g),
+                                         f"figures/vaf_boxplot{suffix}.png", log)
+        remove_stale(folder, paths)
     return paths
 
 
-def remove_stale(out, written) -> list[Path]:
-    """Remove the files of :data:`PATTERNS` in ``out`` that are not in ``written``.
+def remove_stale(folder: OutputFolder, written) -> list[Path]:
+    """Remove the files of :data:`PATTERNS` in ``folder`` that are not in ``written``.
+
+    Only files bikeopt wrote there, unchanged since, are removed; every other file stays.
 
     Parameters
     ----------
-    out : str or Path
-        Output folder.
+    folder : OutputFolder
+        The output folder, open.
     written : sequence of Path
         What this batch wrote there.
 
@@ -84,24 +95,22 @@ def remove_stale(out, written) -> list[Path]:
     list of Path
         The files removed.
     """
-    out = Path(out)
-    keep = {Path(p).resolve() for p in written}
+    keep = {folder.relative(os.path.abspath(p)) for p in written}
     removed = []
     for pattern in PATTERNS:
-        for path in sorted(out.glob(pattern)):
-            if path.is_file() and path.resolve() not in keep:
-                with contextlib.suppress(FileNotFoundError):
-                    path.unlink()
-                    removed.append(path)
+        for path in sorted(folder.root.glob(pattern)):
+            rel = folder.relative(path.relative_to(folder.root))
+            if rel not in keep and folder.remove(rel):
+                removed.append(path)
     return removed
 
 
-def _figure(draw, path: Path, log) -> list[Path]:
-    """Draw and save one summary figure; a broken figure is reported, the fits are kept."""
+def _figure(folder: OutputFolder, draw, rel: str, log) -> list[Path]:
+    """Draw and write one summary figure; a broken figure is reported, the fits are kept."""
     try:
-        return [save(draw(), path)]
+        return [folder.write(rel, render(draw()))]
     except Exception as exc:  # figures come last: never lose a finished batch to one
-        print(f"bikeopt: figure {path.name} not drawn ({type(exc).__name__}: {exc})",
+        print(f"bikeopt: figure {Path(rel).name} not drawn ({type(exc).__name__}: {exc})",
               file=log)
         return []
 

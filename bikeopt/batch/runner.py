@@ -12,7 +12,6 @@ and one that kills its worker twice is recorded as failed.
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
 import time
 from collections import deque
@@ -24,7 +23,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from bikeopt.batch.executors import ExecutorSpec, open_pool
-from bikeopt.batch.store import TaskStore, durable_write
+from bikeopt.batch.mark import check as check_folder
+from bikeopt.batch.store import TaskStore
 from bikeopt.batch.tasks import Outcome, execute, warm_up
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.experiment import Experiment
@@ -114,6 +114,31 @@ def _stores(tasks, out) -> list:
     if missing:
         raise BikeoptInputError("out", sorted(stores), f"a folder for {missing[0]}")
     return [stores[t.source] for t in tasks]
+
+
+def check_folders(tasks, stores, field: str = "out", patterns=()) -> None:
+    """Refuse, before any work, output folders the batch may not write.
+
+    Each folder must be new, empty of files or bikeopt's own for a batch, with ``fits/`` and
+    ``figures/`` not links and no link, folder or device at a task's file names
+    (:func:`bikeopt.batch.mark.check`).
+
+    Parameters
+    ----------
+    tasks : sequence of Task
+    stores : sequence of TaskStore
+        The folder of each task (same order).
+    field : str
+        Named in errors (``--out`` for a command).
+    patterns : sequence of str
+        Glob patterns of further names written (the tables and summary figures,
+        :data:`bikeopt.batch.outputs.PATTERNS`): existing matches must be regular files.
+    """
+    names = {}
+    for t, s in zip(tasks, stores, strict=True):
+        names.setdefault(Path(s.out).resolve(), (s, []))[1].extend(TaskStore.names(t.task_id))
+    for store, files in names.values():
+        check_folder(store.out, "batch", field, files=[*files, "batch.json"], patterns=patterns)
 
 
 def prepare_data(tasks, progress: bool | None = None) -> list:
@@ -215,6 +240,7 @@ def run_batch(tasks, out, spec: ExecutorSpec | None = None, resume: bool = False
     spec = spec or ExecutorSpec()
     tasks = list(tasks)
     store_list = _stores(tasks, out)
+    check_folders(tasks, store_list)
     with contextlib.ExitStack() as early:
         pool = None
         if spec.scheduler is None and (not resume or any(
@@ -242,9 +268,8 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
     stores = {id(t): s for t, s in zip(tasks, store_list, strict=True)}
     t0 = time.perf_counter()
     with contextlib.ExitStack() as locks:
-        for store in unique:
-            locks.enter_context(store.lock())
-            store.clean_temporaries()
+        for store in unique:  # also removes the temporary files of a killed run
+            locks.enter_context(store.lock(log))
         results, todo, redone = _resumable(tasks, stores, label, resume, log, known)
         resumed = len(results)
         failed = {}
@@ -289,7 +314,7 @@ def _run(tasks, store_list, spec, resume, progress, log, prepare, pool) -> Batch
             mine = {label[id(t)] for t in tasks if stores[id(t)] is store}
             part = summary.to_dict()
             part["finished"] = [i for i in order if i in mine]
-            durable_write(store.out / "batch.json", (json.dumps(part, indent=2) + "\n").encode())
+            store.save_summary(part)
     return summary
 
 

@@ -7,53 +7,35 @@ Layout of an output folder ``OUT``:
   ``provenance["batch"]["result_sha256"]``, a checksum of its numbers;
 - ``OUT/fits/<task id>.failed.json``: a task that raised (error, traceback, worker);
 - ``OUT/figures/fit_<task id>.png``: its figure (removed when a newer result of the task has
-  none, or the task failed, so no figure outlives the fit it shows).
+  none, or the task failed, so no figure outlives the fit it shows);
+- ``OUT/batch.json``: the summary of the last run.
 
-Every file is written to a temporary name, flushed to disk (``fsync``) and renamed over the
-target, so a run killed at any moment (SIGKILL or power loss included) leaves either the old
-file, the new one or none, never half of one. A file that is nevertheless truncated or altered
-(a full disk, a bad copy, a hand edit) fails the checks of :meth:`TaskStore.check` and its task is
-done again. The checksum covers the deterministic content (estimates, costs, CVs, VAFs, every
-start without its timing, the problem, the data used); two runs of the same task give the same
-checksum whatever executor or number of workers ran them (:func:`result_digest`).
+The folder is bikeopt's own (:mod:`bikeopt.batch.folder`): every file is written through its
+:class:`~bikeopt.batch.folder.OutputFolder`, to a temporary name, flushed to disk (``fsync``)
+and renamed over the target, so a run killed at any moment (SIGKILL or power loss included)
+leaves either the old file, the new one or none, never half of one; and a file is replaced or
+removed only while it holds what bikeopt wrote there. A file that is nevertheless truncated or
+altered (a full disk, a bad copy, a hand edit) fails the checks of :meth:`TaskStore.check` and
+its task is done again (the altered file is kept beside it as ``NAME.kept``). The checksum
+covers the deterministic content (estimates, costs, CVs, VAFs, every start without its timing,
+the problem, the data used); two runs of the same task give the same checksum whatever executor
+or number of workers ran them (:func:`result_digest`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import json
-import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from bikeopt.errors import BikeoptInputError
+from bikeopt.batch.folder import OutputFolder
 from bikeopt.estimation.result import FitResult, clean
-from bikeopt.io import atomic_write_bytes
 from bikeopt.runtime import code_identity
 
 TIMING_KEYS = ("wall_seconds", "interval_seconds", "multistart_seconds")
 """Diagnostics that depend on the machine, left out of the checksum."""
-
-
-def durable_write(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically and durably (temporary file, fsync, rename).
-
-    Parameters
-    ----------
-    path : str or Path
-        Target file; its folder is created if missing.
-    data : bytes
-        The whole new content.
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    return atomic_write_bytes(path, data, durable=True)
 
 
 def _canonical(obj) -> bytes:
@@ -134,6 +116,23 @@ class TaskStore:
         self.out = Path(out)
         self.fits = self.out / "fits"
         self.figures = self.out / "figures"
+        self.folder: OutputFolder | None = None  # while locked
+
+    @staticmethod
+    def names(task_id: str) -> list[str]:
+        """The files a task may write or remove, relative to the folder.
+
+        Parameters
+        ----------
+        task_id : str
+
+        Returns
+        -------
+        list of str
+            ``fits/<id>.json``, ``fits/<id>.failed.json``, ``figures/fit_<id>.png``.
+        """
+        return [f"fits/{task_id}.json", f"fits/{task_id}.failed.json",
+                f"figures/fit_{task_id}.png"]
 
     def result_path(self, task_id: str) -> Path:
         """``OUT/fits/<task id>.json``, the stored result of a task.
@@ -259,10 +258,10 @@ class TaskStore:
                                "worker": getattr(outcome, "worker", ""),
                                "worker_seconds": getattr(outcome, "seconds", None)}
         result["provenance"] = provenance
-        path = durable_write(self.result_path(task.task_id),
-                             (json.dumps(normalized(result), indent=2) + "\n").encode())
-        with contextlib.suppress(FileNotFoundError):
-            self.failed_path(task.task_id).unlink()
+        data = (json.dumps(normalized(result), indent=2) + "\n").encode()
+        with self._writing() as folder:
+            path = folder.write(f"fits/{task.task_id}.json", data)
+            folder.remove(f"fits/{task.task_id}.failed.json")
         return path
 
     def save_failure(self, task, error: str, trace: str = "", worker: str = "") -> Path:
@@ -287,11 +286,11 @@ class TaskStore:
         record = {"task_id": task.task_id, "problem": normalized(task.problem.to_dict()),
                   "error": error, "traceback": trace, "worker": worker,
                   "provenance": normalized(task.full_provenance())}
-        path = durable_write(self.failed_path(task.task_id),
-                             (json.dumps(record, indent=2) + "\n").encode())
-        with contextlib.suppress(FileNotFoundError):
-            self.result_path(task.task_id).unlink()
-        self.remove_figure(task.task_id)
+        data = (json.dumps(record, indent=2) + "\n").encode()
+        with self._writing() as folder:
+            path = folder.write(f"fits/{task.task_id}.failed.json", data)
+            folder.remove(f"fits/{task.task_id}.json")
+            folder.remove(f"figures/fit_{task.task_id}.png")
         return path
 
     def save_figure(self, task_id: str, png: bytes) -> Path:
@@ -308,7 +307,23 @@ class TaskStore:
         -------
         Path
         """
-        return durable_write(self.figure_path(task_id), png)
+        with self._writing() as folder:
+            return folder.write(f"figures/fit_{task_id}.png", png)
+
+    def save_summary(self, summary: dict) -> Path:
+        """Write ``OUT/batch.json``, the summary of the last run.
+
+        Parameters
+        ----------
+        summary : dict
+            :meth:`BatchSummary.to_dict` of this folder's tasks.
+
+        Returns
+        -------
+        Path
+        """
+        with self._writing() as folder:
+            return folder.write("batch.json", (json.dumps(summary, indent=2) + "\n").encode())
 
     def remove_figure(self, task_id: str) -> bool:
         """Remove a task's figure (one of an earlier result, when the new one has none).
@@ -321,49 +336,42 @@ class TaskStore:
         Returns
         -------
         bool
-            Whether there was one.
+            Whether there was one (and it was bikeopt's: any other file stays).
         """
-        try:
-            self.figure_path(task_id).unlink()
-        except FileNotFoundError:
-            return False
-        return True
-
-    def clean_temporaries(self) -> list[Path]:
-        """Remove temporary files left by killed runs (those of live processes are kept)."""
-        removed = []
-        for folder in (self.fits, self.figures):
-            for tmp in folder.glob(".*.tmp*") if folder.is_dir() else ():
-                pid = re.match(r"\d+", tmp.name.rsplit(".tmp", 1)[-1])
-                if pid and _alive(int(pid.group())):
-                    continue
-                with contextlib.suppress(FileNotFoundError):
-                    tmp.unlink()
-                    removed.append(tmp)
-        return removed
+        with self._writing() as folder:
+            return folder.remove(f"figures/fit_{task_id}.png")
 
     @contextlib.contextmanager
-    def lock(self):
-        """Hold ``OUT/.batch.lock`` for the run: two runs on one folder would do tasks twice.
+    def lock(self, log=None):
+        """Open the folder for the run: its lock held and the folder claimed or its mark read.
 
-        The kernel releases the lock when the process dies, SIGKILL included.
+        :meth:`OutputFolder.open`: ``OUT/.batch.lock`` is held because two runs on one folder
+        would do tasks twice; the kernel releases it when the process dies, SIGKILL included.
+
+        Parameters
+        ----------
+        log : file, optional
+            Where files moved aside or left alone are reported.
+
+        Yields
+        ------
+        TaskStore
         """
-        try:
-            self.out.mkdir(parents=True, exist_ok=True)
-            fh = open(self.out / ".batch.lock", "w")
-        except OSError as exc:  # a file on the way, a read-only disk: the folder's fault
-            raise BikeoptInputError("out", str(self.out), "a folder bikeopt can create and "
-                                    f"write to ({type(exc).__name__}: {exc.strerror})") from None
-        try:
+        with OutputFolder(self.out, "batch", log=log).open() as folder:
+            self.folder = folder
             try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise BikeoptInputError("--out", str(self.out),
-                                        "a folder no other batch is writing to (another "
-                                        "bikeopt run holds its lock)") from None
-            yield self
-        finally:
-            fh.close()
+                yield self
+            finally:
+                self.folder = None
+
+    @contextlib.contextmanager
+    def _writing(self):
+        """The open folder; outside :meth:`lock`, the folder opened for one change."""
+        if self.folder is not None:
+            yield self.folder
+        else:
+            with self.lock():
+                yield self.folder
 
 
 def _short(code) -> str:
@@ -373,14 +381,3 @@ def _short(code) -> str:
     version, _, digest = code.partition("+")
     return f"{version}+{digest[:12]}"
 
-
-def _alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True

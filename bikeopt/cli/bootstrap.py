@@ -6,6 +6,8 @@ from pathlib import Path
 
 from bikeopt.batch.bootstrap import run_bootstrap
 from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.batch.mark import check as check_folder
+from bikeopt.batch.mark import claimed_by
 from bikeopt.cli.common import at_least_two, non_negative_int, positive_int
 from bikeopt.cli.outputs import folder_output
 from bikeopt.estimation.result import FitResult
@@ -32,8 +34,9 @@ def register(sub) -> None:
     p.add_argument("--chunk", type=positive_int, default=10,
                    help="replicates per task (default 10; what a kill can lose per worker)")
     p.add_argument("--out", help="output folder (default: beside the fit, "
-                   "<fit>.bootstrap/); it may exist (its chunks are resumed into and its "
-                   "bootstrap.json rewritten), but outside the current folder its parent must "
+                   "<fit>.bootstrap/): new, empty, or one bikeopt made (its chunks are resumed "
+                   "into and its bootstrap.json rewritten; a folder of an earlier bikeopt: "
+                   "'bikeopt adopt DIR' first); outside the current folder its parent must "
                    "exist")
     p.add_argument("--workers", type=positive_int, metavar="N",
                    help="local worker processes (default: every core)")
@@ -57,10 +60,12 @@ def run(args) -> int:
         Exit status.
     """
     out = folder_output(args.out or str(Path(args.fit).with_suffix(".bootstrap")), False)
+    check_folder(out, "bootstrap", "--out", files=("bootstrap.json",))
     result = FitResult.load(args.fit)
-    content = run_bootstrap(result, out, args.replicates, args.seed,
-                            ExecutorSpec(workers=args.workers, scheduler=args.scheduler),
-                            chunk=args.chunk, resume=not args.no_resume, fit_file=args.fit)
+    with claimed_by("bikeopt bootstrap"):
+        content = run_bootstrap(result, out, args.replicates, args.seed,
+                                ExecutorSpec(workers=args.workers, scheduler=args.scheduler),
+                                chunk=args.chunk, resume=not args.no_resume, fit_file=args.fit)
     s = content["summary"]
     print(f"{content['fit']} ({content['estimator']} estimator): {s['n_replicates']} of "
           f"{content['replicates']} replicates converged; remnant "

@@ -20,7 +20,7 @@ from bikeopt import __version__  # noqa: E402
 from bikeopt.errors import BikeoptError  # noqa: E402
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
-               "bootstrap", "compare", "reproduce", "identifiability", "select")
+               "bootstrap", "compare", "reproduce", "identifiability", "select", "adopt")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -6,6 +6,8 @@ Every command that writes calls :func:`file_output` or :func:`folder_output` on 
 - nothing exists at an output name unless ``--force`` is given, and even then only a regular
   file is replaced: a link, folder, device node, FIFO or socket is always refused;
 - an output folder may exist (its other files are left alone) but must not be a link or a file;
+  the batch folders of ``run``, ``reproduce`` and ``bootstrap`` must moreover be new, empty of
+  files or bikeopt's own, checked by :func:`bikeopt.batch.mark.check` before any work;
 - missing folders are created only inside the current folder; elsewhere the folder that will
   hold the output must exist, except that a command's own output folder may be created in an
   existing one. A mistyped absolute path therefore never creates folders from the root.

@@ -5,10 +5,12 @@ from __future__ import annotations
 import sys
 
 from bikeopt.batch.executors import ExecutorSpec
+from bikeopt.batch.mark import claimed_by
 from bikeopt.cli.common import positive_int
 from bikeopt.cli.outputs import folder_output
 from bikeopt.runtime import available_cores
 from bikeopt.thesis import reproduction as report
+from bikeopt.thesis.folders import check_folders
 
 
 def register(sub) -> None:
@@ -28,9 +30,10 @@ def register(sub) -> None:
     p.add_argument("--problems", help="folder of the thesis's problem files (default: the "
                    "ones installed with bikeopt, bikeopt.problems)")
     p.add_argument("--out", default="results/reproduction",
-                   help="output folder (default results/reproduction); it may exist (its fits "
-                   "are resumed into and its tables and report rewritten), but outside the "
-                   "current folder its parent must exist")
+                   help="output folder (default results/reproduction): new, empty, or one "
+                   "bikeopt made (its fits are resumed into and its tables and report "
+                   "rewritten; a folder of an earlier bikeopt: 'bikeopt adopt DIR' first); "
+                   "outside the current folder its parent must exist")
     p.add_argument("--only", metavar="LIST",
                    help="comma-separated tables (3.4,D.1) or problem file stems to include")
     p.add_argument("--workers", type=positive_int, metavar="N",
@@ -80,15 +83,17 @@ def run(args) -> int:
                                     args.workers or available_cores()):
             print(line)
         return 0
+    check_folders(plan, "--out")  # before any data are prepared
     summary = None
-    if not args.report_only:
-        summary = report.run(plan, spec, resume=not args.no_resume,
-                             progress=not args.no_progress, figures=not args.no_figures)
-        for line in summary.lines():
-            print(line)
-    found = report.collect(plan)
-    rows = report.table_3_1(plan, found)
-    path = report.write_report(plan, found, rows, summary)
+    with claimed_by("bikeopt reproduce"):
+        if not args.report_only:
+            summary = report.run(plan, spec, resume=not args.no_resume,
+                                 progress=not args.no_progress, figures=not args.no_figures)
+            for line in summary.lines():
+                print(line)
+        found = report.collect(plan)
+        rows = report.table_3_1(plan, found)
+        path = report.write_report(plan, found, rows, summary)
     for line in report.estimate(plan, found, args.workers or available_cores()):
         print(line)
     print(f"wrote {path}")

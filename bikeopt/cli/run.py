@@ -13,8 +13,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from bikeopt.batch.executors import ExecutorSpec
-from bikeopt.batch.outputs import fit_lines, write_outputs
-from bikeopt.batch.runner import run_batch
+from bikeopt.batch.mark import claimed_by
+from bikeopt.batch.outputs import PATTERNS, fit_lines, write_outputs
+from bikeopt.batch.runner import check_folders, run_batch
+from bikeopt.batch.store import TaskStore
 from bikeopt.batch.tasks import expand
 from bikeopt.cli.common import (
     check_data_speeds,
@@ -88,8 +90,9 @@ def register(sub) -> None:
                    "problem file's SETTINGS)")
     p.add_argument("--fir", metavar="DIR", help="use the FIR results in DIR (written by "
                    "'bikeopt fir' for the problems' dataset) instead of computing them")
-    p.add_argument("--out", help="output folder (default results/runs/<problem file name>); "
-                   "it may exist (its fits are resumed into and its tables rewritten), but "
+    p.add_argument("--out", help="output folder (default results/runs/<problem file name>): "
+                   "new, empty, or one bikeopt made (its fits are resumed into and its tables "
+                   "rewritten; a folder of an earlier bikeopt: 'bikeopt adopt DIR' first); "
                    "outside the current folder its parent must exist")
     p.add_argument("--resume", action="store_true",
                    help="keep fits whose stored result is valid and of the same problem, "
@@ -155,9 +158,12 @@ def run(args) -> int:
     spec = ExecutorSpec(workers=args.workers, scheduler=args.scheduler)
     pfile, tasks = tasks_of(args)
     out = folder_output(str(args.out or Path("results") / "runs" / pfile.path.stem), False)
+    # Before any data are prepared: a folder that is not bikeopt's, a link for fits/ or figures/.
+    check_folders(tasks, [TaskStore(out)] * len(tasks), "--out", PATTERNS)
     check_data_speeds(tasks, args.speeds)
-    summary = run_batch(tasks, out, spec, resume=args.resume, progress=not args.no_progress)
-    paths = write_outputs(summary.results, out, figures=not args.no_figures)
+    with claimed_by("bikeopt run"):
+        summary = run_batch(tasks, out, spec, resume=args.resume, progress=not args.no_progress)
+        paths = write_outputs(summary.results, out, figures=not args.no_figures)
     unconverged = [r for r in summary.results if not r.succeeded]
     for line in summary.lines():
         print(line)

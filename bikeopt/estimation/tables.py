@@ -76,6 +76,33 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
+def table_texts(results) -> tuple[str, str]:
+    """The CSV and Markdown texts of :func:`write_tables`.
+
+    Parameters
+    ----------
+    results : sequence of FitResult
+        Fits of one model.
+
+    Returns
+    -------
+    csv : str
+    md : str
+    """
+    header, rows = gain_table(results)
+    csv = "\n".join(",".join(r) for r in [header] + rows) + "\n"
+    conditions = {r.problem.condition: r.problem.description for r in results}
+    legend = "; ".join(f"{k}: {v}" for k, v in conditions.items() if k)
+    estimators = sorted({r.estimator for r in results})
+    methods = ", ".join(sorted({r.interval_method for r in results}))
+    md = [f"Estimator: {', '.join(estimators)}. Conditions: {legend}. 95 % intervals: "
+          f"{methods} (docs/uncertainty.md). CV by eq. 3.14-3.16 in units of 1e-4 (the thesis's "
+          "form, for comparison). VAF energy form (eq. 3.13) against the fitted data.", "",
+          "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(r) + " |" for r in rows]
+    return csv, "\n".join(md) + "\n"
+
+
 def write_tables(results, stem) -> list:
     """Write ``stem.csv`` and ``stem.md``.
 
@@ -90,19 +117,8 @@ def write_tables(results, stem) -> list:
     -------
     list of Path
     """
-    header, rows = gain_table(results)
-    csv = "\n".join(",".join(r) for r in [header] + rows) + "\n"
-    conditions = {r.problem.condition: r.problem.description for r in results}
-    legend = "; ".join(f"{k}: {v}" for k, v in conditions.items() if k)
-    estimators = sorted({r.estimator for r in results})
-    methods = ", ".join(sorted({r.interval_method for r in results}))
-    md = [f"Estimator: {', '.join(estimators)}. Conditions: {legend}. 95 % intervals: "
-          f"{methods} (docs/uncertainty.md). CV by eq. 3.14-3.16 in units of 1e-4 (the thesis's "
-          "form, for comparison). VAF energy form (eq. 3.13) against the fitted data.", "",
-          "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    md += ["| " + " | ".join(r) + " |" for r in rows]
-    return [atomic_write_text(f"{stem}.csv", csv), atomic_write_text(f"{stem}.md",
-                                                                       "\n".join(md) + "\n")]
+    csv, md = table_texts(results)
+    return [atomic_write_text(f"{stem}.csv", csv), atomic_write_text(f"{stem}.md", md)]
 
 
 def compare_published(result) -> list[str]:

@@ -5,7 +5,8 @@ across files) into ``OUT/<problem file stem>/`` (the layout of ``bikeopt run``: 
 tables, ``figures/``), then Table 3.1 is evaluated without fitting (:func:`validation_vafs`)
 and ``OUT/report.md`` sets every number beside the thesis's (:mod:`bikeopt.thesis.published`).
 Everything is resumable: finished fits are kept, so the command can be stopped and rerun, and
-``report_only`` rebuilds the report from the stored fits.
+``report_only`` rebuilds the report from the stored fits. ``OUT`` and each part's folder are
+bikeopt's own (:mod:`bikeopt.thesis.folders`), checked before any work.
 """
 
 from __future__ import annotations
@@ -22,12 +23,13 @@ import numpy as np
 from bikeopt.batch.executors import ExecutorSpec
 from bikeopt.batch.outputs import write_outputs
 from bikeopt.batch.runner import prepare_data, run_batch
-from bikeopt.batch.store import TaskStore, durable_write
+from bikeopt.batch.store import TaskStore
 from bikeopt.batch.tasks import expand
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.fit import vaf_energy
 from bikeopt.estimation.problem import ESTIMATORS
 from bikeopt.estimation.problemfile import load_problem_file
+from bikeopt.thesis.folders import check_folders, root_folder
 from bikeopt.thesis.identifiability_section import identifiability_section
 from bikeopt.thesis.recovery import generator_settings, truth_of
 from bikeopt.thesis.report import render
@@ -238,6 +240,7 @@ def run(p: Plan, spec: ExecutorSpec | None = None, resume: bool = True, progress
     -------
     BatchSummary
     """
+    check_folders(p)  # the root too, before any fit
     summary = run_batch(list(p.tasks), p.outs, spec, resume=resume, progress=progress, log=log)
     for part, rows in collect(p).items():
         if rows:
@@ -303,7 +306,8 @@ def table_3_1(p: Plan, found: dict) -> list[dict]:
         rows.append({"speed": task.problem.speed, **row})
     if rows:
         text = json.dumps(rows, indent=2, default=float) + "\n"
-        durable_write(p.out / "table_3_1.json", text.encode())
+        with root_folder(p).open() as root:
+            root.write("table_3_1.json", text.encode())
     return rows
 
 
@@ -385,4 +389,5 @@ def write_report(p: Plan, found: dict, rows_3_1: list, summary=None) -> Path:
     extra = (identifiability_section(found[steering], truths[steering])
              if found.get(steering) else [])
     text = render(p, found, truths, rows_3_1, generator_settings(found), summary, extra)
-    return durable_write(p.out / "report.md", text.encode())
+    with root_folder(p).open() as root:
+        return root.write("report.md", text.encode())
