@@ -271,3 +271,20 @@ def test_an_old_bikeopt_folder_is_refused_until_adopted(made, tmp_path):
     again = bikeopt(["adopt", "out"], work, work.parent / "cache")
     refused(again, "DIR", "'out'", "it is bikeopt's already")
 
+
+# -- the committed results -------------------------------------------------------------------
+
+def test_the_committed_reproduction_is_marked_and_resumable():
+    from bikeopt.thesis.folders import check_folders
+    from bikeopt.thesis.reproduction import PARTS, plan
+
+    results = ROOT / "results" / "reproduction"
+    assert read_marker(results)["kind"] == "reproduction"
+    assert {"report.md", "table_3_1.json"} <= set(assert_ledger_holds(results))
+    for part in PARTS:
+        folder = results / part.stem
+        assert read_marker(folder)["kind"] == "batch"
+        files = assert_ledger_holds(folder)
+        fits = {p.relative_to(folder).as_posix() for p in (folder / "fits").glob("*.json")}
+        assert fits and fits <= set(files)
+    check_folders(plan(out=results), "--out")  # what `bikeopt reproduce` checks first
