@@ -22,7 +22,8 @@ from bikeopt.cli import exits  # noqa: E402
 from bikeopt.errors import BikeoptError  # noqa: E402
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
-               "bootstrap", "compare", "reproduce", "identifiability", "select", "cache")
+               "bootstrap", "compare", "reproduce", "identifiability", "select", "cache",
+               "adopt")
 
 
 class _Parser(argparse.ArgumentParser):
