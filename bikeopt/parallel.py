@@ -215,7 +215,14 @@ class ProcessPool(ProcessPoolExecutor):
 
     def terminate(self) -> None:
         """Stop running work at once (ProcessPoolExecutor has no public way before 3.14)."""
+        manager = getattr(self, "_executor_manager_thread", None)
         for process in list(getattr(self, "_processes", {}).values()):
             process.terminate()
         self.shutdown(wait=False, cancel_futures=True)
+        # The pool's manager thread closes its wake-up pipe once it sees the workers gone;
+        # the interpreter's exit hook writes to that pipe. Left to race, the write can meet a
+        # descriptor closed between the hook's check and its write (EBADF, printed as an
+        # "Exception ignored" traceback after bikeopt's own error line): wait for the close.
+        if manager is not None and manager is not threading.current_thread():
+            manager.join(timeout=10)
 

@@ -46,6 +46,7 @@ from bikeopt.batch.mark import (
 )
 from bikeopt.errors import BikeoptInputError
 from bikeopt.io import atomic_write_bytes, path_kind
+from bikeopt.temporaries import process_exists
 
 
 class OutputFolder:
@@ -167,7 +168,7 @@ class OutputFolder:
             form = re.compile(rf"^\.{re.escape(path.name)}\.tmp(\d+)-[0-9a-f]{{8}}$")
             for entry in path.parent.iterdir():
                 found = form.match(entry.name)
-                if found and not _alive(int(found.group(1))) \
+                if found and not process_exists(int(found.group(1))) \
                         and path_kind(entry) == "a regular file":
                     with contextlib.suppress(FileNotFoundError):
                         entry.unlink()
@@ -366,14 +367,3 @@ class OutputFolder:
         if self._marker is None:
             raise RuntimeError(f"{self.root} is not open (use OutputFolder.open())")
 
-
-def _alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
