@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import shutil
 import sys
@@ -57,7 +56,7 @@ from bikeopt.runtime import code_identity, single_blas_thread
 
 single_blas_thread()
 
-from realizations import run_realizations  # noqa: E402
+from realizations import run_realizations, stored_rows  # noqa: E402
 
 from bikeopt.data import riderstructure, synthetic  # noqa: E402
 from bikeopt.data.loader import load_dataset  # noqa: E402
@@ -248,12 +247,7 @@ def main() -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "rows.jsonl"
-    rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
-    other = [r for r in rows if r.get("code") != code_identity()]
-    if other:
-        print(f"{len(other)} stored realizations come from other code: set aside (move "
-              f"{path} away to start afresh)")
-        rows = [r for r in rows if r.get("code") == code_identity()]
+    rows = stored_rows(path)
     done = {(r["case"], r["seed"]) for r in rows}
     todo = [(c, s) for s in range(args.realizations) for c in args.cases.split(",")
             if (c, s) not in done]

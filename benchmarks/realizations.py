@@ -54,3 +54,25 @@ def run_realizations(work, todo: list, workers: int, path, args: tuple = ()) -> 
                 print(f"  {case} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
                       flush=True)
     return rows
+
+
+def stored_rows(path) -> list:
+    """The rows of ``path`` made by this code; rows of other code are set aside, with a line.
+
+    Parameters
+    ----------
+    path : Path
+        A JSON-lines file of :func:`run_realizations` (may not exist yet).
+
+    Returns
+    -------
+    list of dict
+    """
+    from bikeopt.runtime import code_identity
+
+    rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    other = [r for r in rows if r.get("code") != code_identity()]
+    if other:
+        print(f"{len(other)} stored realizations come from other code: set aside (move "
+              f"{path} away to start afresh)")
+    return [r for r in rows if r.get("code") == code_identity()]

@@ -184,3 +184,25 @@ def test_thesis_vafs_are_in_the_thesis_range(tmp_path):
     assert 70 < gray["phi"] < 85 and 93 < gray["delta"] < 99.5
     fir0, gray0 = vafs["default"]
     assert gray0["phi"] > 98.5 and gray0["delta"] > 98.5 and fir0["delta"] > 98.5
+
+
+def test_realistic_preset_is_the_thesis_mechanisms_with_drawn_structure():
+    # Issue 23: the thesis preset's coloured remnant and upper body, every rider with its own
+    # delays and filter (drawn within riderstructure.RANGES, recorded in the truth) instead of
+    # the model's delays scaled by 1.2.
+    from bikeopt.data.riderstructure import RANGES
+    from bikeopt.data.truth import truth_structure
+
+    s = default_settings("lateral", difficulty="realistic")
+    thesis = default_settings("lateral", difficulty="thesis")
+    assert (s.remnant_std, s.remnant_cutoff, s.upper_body) == (
+        thesis.remnant_std, thesis.remnant_cutoff, thesis.upper_body)
+    assert (s.delay_scale, s.structure) == (1.0, "drawn")
+    data = realize(single_run_settings("vdrop", 2.8, difficulty="realistic", seed=7,
+                                       duration=20.0))
+    drawn = truth_structure(data, data.runs[0].run_id)
+    for name, (lo, hi) in RANGES.items():
+        assert lo <= drawn[name] <= hi, name
+    # Its own filter, not Schwab et al.'s 2.17 Hz and 1/sqrt(2).
+    assert abs(drawn["omega_c"] - 2 * math.pi * 2.17) > 1e-6
+    assert abs(drawn["zeta"] - 1 / math.sqrt(2)) > 1e-6

@@ -18,9 +18,9 @@ from scipy.stats import norm
 from test_structure_fit import TRUE_NM, _data
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation import FitResult, FitSettings, fit
-from bikeopt.estimation.held import quantiles, sensitivity
-from bikeopt.estimation.multistart import solve_starts
+from bikeopt.estimation import FitResult, FitSettings, fit, intervals
+from bikeopt.estimation.held import quantiles, sensitivity, with_held
+from bikeopt.estimation.multistart import bounds, run_start, solve_starts
 from bikeopt.estimation.tables import gain_table
 from bikeopt.model import riders
 from bikeopt.model.delays import DelaySet
@@ -96,13 +96,32 @@ def test_a_fit_reports_the_held_range_and_widens_only_through_the_sensitivity():
     held = result.uncertainty["parametric-held"]["details"]["held"]["tau_proprioceptive"]
     assert held["value"] == 0.030 and held["range"] == list(RANGE)
     noise = result.uncertainty["parametric-held"]["details"]["std_noise"]
+    # With the linear sensitivity alone the interval is the closed form's quantiles.
+    cost, _ = problem.build()
+    theta = np.array([result.estimates[n] for n in cost.free])
+    lower, upper = bounds(cost)
+    bound = np.zeros(theta.size, bool)
+    base = intervals.model_based(cost, theta, cost.hessian(theta), lower, upper, bound,
+                                 profile=False)
+    linear = with_held(base, cost, theta, lower, upper, bound, reoptimize=False)
     for name in ("tau_vestibular", "tau_visual"):
         a, s = held["sensitivity"][name], noise[name]
-        lo, hi = result.interval_95[name]
         expected = quantiles([a], [-0.01], [0.01], s, 0.95)
         est = result.estimates[name]
-        np.testing.assert_allclose([lo - est, hi - est], expected, rtol=1e-9)
+        np.testing.assert_allclose([linear.lower[name] - est, linear.upper[name] - est],
+                                   expected, rtol=1e-6)
+        lo, hi = result.interval_95[name]
         assert hi - lo > 2 * 1.959 * s  # wider than the noise alone
+    # Re-optimised over the range: the curve's ends are refits with the delay held there.
+    if held["reoptimized"]:
+        for h, at_node in ((held["nodes"][0], held["estimates_at_nodes"][0]),
+                           (held["nodes"][-1], held["estimates_at_nodes"][-1])):
+            refit = run_start(cost.with_held_at({"tau_proprioceptive": h}), 0, theta, lower,
+                              upper)
+            assert refit.status == "converged"
+            for name, v in zip(cost.free, refit.x, strict=True):
+                if name.startswith("tau_"):
+                    assert v == pytest.approx(at_node[name], abs=2e-4), (h, name)
     # The run tables show delays in ms (a delay in s with two decimals hides it).
     _, rows = gain_table([result])
     row = next(r for r in rows if r[1] == "tau_vestibular [ms]")

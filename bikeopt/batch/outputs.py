@@ -10,12 +10,14 @@ user's own named like them stays.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from pathlib import Path
 
 from bikeopt.batch.folder import OutputFolder
 from bikeopt.batch.mark import check
+from bikeopt.estimation.estimable import Quantity, label
 from bikeopt.estimation.tables import table_texts
 from bikeopt.plots import render
 from bikeopt.plots.estimation import gains_vs_speed, vaf_boxplot
@@ -116,10 +118,11 @@ def _figure(folder: OutputFolder, draw, rel: str, log) -> list[Path]:
 
 
 def fit_lines(results) -> list[str]:
-    """Per fit: cost, estimator, starts at the best cost, then each gain with its interval.
+    """Per fit: cost, estimator, starts at the best cost, each parameter with its interval.
 
     Where the estimator has a bias correction, the corrected estimate (the interval's centre)
-    is printed beside the estimate.
+    is printed beside the estimate. Then what the fit holds fixed or within a stated range, the
+    quantities the data determine (:mod:`bikeopt.estimation.estimable`) and the model checks.
 
     Parameters
     ----------
@@ -134,6 +137,7 @@ def fit_lines(results) -> list[str]:
     lines = []
     for r in results:
         corrected = r.estimate_corrected or {}
+        undetermined = set(unidentified(r))
         lines.append(f"  {r.problem.name} ({r.estimator} estimator): V_N={r.cost:.4g}, "
                      f"{r.n_at_best}/{len(r.starts)} starts at best; 95 % intervals: "
                      f"{r.interval_method}")
@@ -143,6 +147,104 @@ def fit_lines(results) -> list[str]:
             lo, hi = r.interval_95.get(g, (float("nan"), float("nan")))
             unit = r.units.get(g, "")
             note = " (estimate at a bound)" if g in r.at_bound else ""
+            if g in undetermined:
+                note += " (not determined: the interval is the bounds)"
             middle = f"  {corrected[g]:>10.4g}" if g in corrected else ""
             lines.append(f"    {g:<12} {v:>10.4g}{middle}  [{lo:.4g}, {hi:.4g}] {unit}{note}")
+        lines += ["    " + line for line in held_lines(r.problem)]
+        lines += ["    " + line for line in quantity_lines(r.quantities)]
+        checks = r.diagnostics.get("model_checks")
+        if isinstance(checks, dict) and checks.get("verdict"):
+            lines.append(f"    model check: {checks['verdict']}")
     return lines
+
+
+def unidentified(result) -> list[str]:
+    """Parameters whose reported interval is their bounds (not determined by the data).
+
+    Parameters
+    ----------
+    result : FitResult
+
+    Returns
+    -------
+    list of str
+    """
+    for record in result.uncertainty.values():
+        names = (record.get("details") or {}).get("unidentified")
+        if names:
+            return list(names)
+    return []
+
+
+def held_lines(problem) -> list[str]:
+    """What a problem holds fixed (delays, filter) and what within a stated range, in one line.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+
+    Returns
+    -------
+    list of str
+    """
+    rider = problem.rider
+    freed = {c for p in rider.structure if p.kind == "delay" for c in p.channels}
+    held = {c for p in rider.held for c in p.channels}
+    nm_free = {p.name for p in rider.structure if p.kind == "neuromuscular"}
+    nm_held = {p.name: p for p in rider.held if p.kind == "neuromuscular"}
+    delays = rider.delays.as_dict()
+    fixed = [f"{c} {1e3 * d:g} ms" for c, d in delays.items() if c not in freed | held]
+    ranged = [f"{p.name} {1e3 * delays[p.channels[0]]:g} ms (true value in "
+              f"{1e3 * p.lower:g}-{1e3 * p.upper:g} ms)" for p in rider.held
+              if p.kind == "delay"]
+    nm = {"omega_c": problem.neuromuscular.omega_c, "zeta": problem.neuromuscular.zeta,
+          **{k: p.value for k, p in nm_held.items()}}
+
+    def text(name, v):
+        return (f"omega_c {v:.4g} rad/s ({v / (2 * math.pi):.3g} Hz)" if name == "omega_c"
+                else f"zeta {v:.3g}")
+
+    for name, v in nm.items():
+        if name in nm_held:
+            p = nm_held[name]
+            ranged.append(f"{text(name, v)} (true value in {p.lower:.4g}-{p.upper:.4g}"
+                          f" {p.unit})")
+        elif name not in nm_free:
+            fixed.append(text(name, v))
+    out = []
+    if fixed:
+        out.append("held fixed: " + ", ".join(fixed))
+    if ranged:
+        out.append("held within a stated range (carried by the intervals): " + ", ".join(ranged))
+    return out
+
+
+def quantity_lines(quantities: dict) -> list[str]:
+    """The quantities the data determine, one per line; eigen-combinations summarised.
+
+    Parameters
+    ----------
+    quantities : dict
+        :attr:`FitResult.quantities`.
+
+    Returns
+    -------
+    list of str
+    """
+    if not quantities or "error" in quantities:
+        return [f"quantities: {quantities['error']}"] if quantities else []
+    qs = [Quantity.from_dict(k, v) for k, v in quantities.items()]
+    named = [q for q in qs if q.kind != "eigen"]
+    eigen = [q for q in qs if q.kind == "eigen"]
+    out = []
+    if named:
+        out.append("what the data determine (95 % intervals):")
+        out += ["  " + label(q) for q in named]
+    if eigen:
+        det = [q.name for q in eigen if q.determined]
+        weak = [q for q in eigen if not q.determined]
+        out.append(f"eigen-combinations of the scaled parameters: {len(det)} of {len(eigen)} "
+                   "determined" + (f"; not determined: {', '.join(q.name for q in weak)}"
+                                   if weak else "") + " (fit JSON, quantities)")
+    return out

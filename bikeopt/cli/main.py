@@ -23,7 +23,7 @@ from bikeopt.errors import BikeoptError  # noqa: E402
 
 SUBCOMMANDS = ("eig", "simulate", "figures", "data", "sensors", "fir", "haptics", "run",
                "bootstrap", "compare", "reproduce", "identifiability", "select", "cache",
-               "adopt")
+               "adopt", "checks")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -54,13 +54,20 @@ DIFFICULTIES = {
         "steering": {},
     },
 }
+DIFFICULTIES["realistic"] = {
+    "lateral": {**DIFFICULTIES["thesis"]["lateral"], "delay_scale": 1.0, "structure": "drawn"},
+    "steering": {},
+}
 """Changes to the defaults per difficulty and kind. ``default``: the rider model can represent
 the data-generating model exactly (white remnant, white sensor noise). ``thesis``: VAFs in the
 range the thesis reports (docs/data.md, "Difficulty"): a low-pass remnant, sensory delays 20 %
 longer than the model's, and (lateral) an unmodelled upper body
 (:mod:`bikeopt.data.upperbody`). ``thesis:remnant``, ``thesis:delays``, ``thesis:upper-body``: one
 mechanism of the thesis preset alone on top of the default (``thesis:remnant`` keeps the model
-right and only colours the remnant, which the noise model of the intervals takes as white)."""
+right and only colours the remnant, which the noise model of the intervals takes as white).
+``realistic`` (issue 23): riders unlike the model's assumptions, as real riders are: the thesis
+preset's coloured remnant and upper body, with every rider's delays and neuromuscular filter
+drawn (``structure = "drawn"``, :data:`bikeopt.data.riderstructure.RANGES`) instead of scaled."""
 
 MECHANISMS = {"remnant": ("remnant_std", "remnant_cutoff"), "delays": ("delay_scale",),
               "upper-body": ("upper_body",)}

@@ -170,7 +170,7 @@ def scales(names, theta, scale=None) -> np.ndarray:
     return s
 
 
-def estimable(a, null: NullSpace) -> bool:
+def estimable(a, null: NullSpace, rtol: float | None = None) -> bool:
     """Whether ``a' theta`` is orthogonal to the null space (:data:`ESTIMABLE_RTOL`).
 
     ``a' theta = (D^-1 a)' theta~``: the test is ``|u' D^-1 a| <= rtol |D^-1 a|`` for every
@@ -181,6 +181,8 @@ def estimable(a, null: NullSpace) -> bool:
     a : array_like, shape (p,)
     null : NullSpace
         From :func:`pseudo_covariance`.
+    rtol : float, optional
+        Another tolerance than :data:`ESTIMABLE_RTOL`.
 
     Returns
     -------
@@ -189,7 +191,8 @@ def estimable(a, null: NullSpace) -> bool:
     if not null.size:
         return True
     a = np.asarray(a, dtype=float) / null.d
-    return bool(np.abs(a @ null.unit).max() <= ESTIMABLE_RTOL * np.linalg.norm(a))
+    tol = ESTIMABLE_RTOL if rtol is None else rtol
+    return bool(np.abs(a @ null.unit).max() <= tol * np.linalg.norm(a))
 
 
 def combination(names, theta, information, coefficients, level: float = 0.95,

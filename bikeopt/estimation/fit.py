@@ -8,7 +8,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation import held, intervals
+from bikeopt.estimation import estimable, held, intervals
 from bikeopt.estimation.assess import assess
 from bikeopt.estimation.correction import correct
 from bikeopt.estimation.cost import FitRun, GrayBoxCost
@@ -117,7 +117,8 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     measured = meat if use_meat else None
     record, unidentified = identifiability_record(cost, theta, measured)
     diagnostics["identifiability"] = record
-    bounded = unidentified if isinstance(cost, StructuralCost) else ()
+    bounded = (without_information(unidentified, record, cost.units(), theta, cost.free)
+               if isinstance(cost, StructuralCost) else ())
     # Profiles (a few IPOPT solves per parameter at a bound) only for the method of interval_95,
     # and not for a parameter whose interval will be its bounds.
     profile = settings.profile and (set(cost.free) - set(bounded) if bounded else True)
@@ -144,14 +145,29 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
             # The uncorrected intervals stand; the record says so ("applied": false).
             fix = None
     if cost.held:
-        chosen = held.with_held(chosen, cost, theta, lower, upper, bound)
+        chosen = held.with_held(chosen, cost, theta, lower, upper, bound,
+                                options=dict(settings.ipopt) or None)
         methods[f"{chosen.method}-held"] = chosen
+    # A profile along a flat direction can end without an interval (NaN ends): the data leave
+    # that parameter free within its bounds, so it is reported as undetermined too.
+    failed = tuple(g for g in cost.free if g not in bounded and isinstance(cost, StructuralCost)
+                   and any(v != v for v in (chosen.lower[g], chosen.upper[g])))
+    bounded = tuple(bounded) + failed
     if bounded:
         chosen = undetermined_intervals(chosen, bounded, lower, upper, cost.free)
         methods[f"{chosen.method}-bounded"] = chosen
+    quantities = reported_quantities(problem, cost, theta, H, methods["parametric"], chosen,
+                                     record)
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
     vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}
+    # Where a bias correction applies, the model is checked at the corrected estimate: the
+    # effort term's bias alone would leave the response to w in the residuals.
+    at = theta if fix is None else np.asarray(fix.estimate, dtype=float)
+    diagnostics["model_checks"] = model_checks_record(
+        cost, theta, outputs if fix is None else cost.outputs(at), settings, meat)
+    if fix is not None:
+        diagnostics["model_checks"]["at"] = "bias-corrected estimate"
     diagnostics.update(hessian_condition=unc.hessian_condition, n_residuals=m,
                        interval_seconds=time.perf_counter() - t_intervals,
                        multistart_seconds=seconds)
@@ -164,7 +180,120 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
         uncertainty={k: v.to_dict() for k, v in methods.items()},
         estimate_corrected=(None if fix is None else
                             dict(zip(cost.free, map(float, fix.estimate), strict=True))),
-        **base)
+        quantities=quantities, **base)
+
+
+def model_checks_record(cost, theta, outputs, settings: FitSettings, meat=None) -> dict:
+    """The residual tests of the fit (:mod:`bikeopt.estimation.modelchecks`), JSON-ready.
+
+    The residuals of every fitted channel against the past perturbation (Ljung's
+    cross-correlation test with the residuals' own colour), and, where the fit has several
+    runs, the VAF of each run at the estimate of the others (one warm-started IPOPT solve per
+    held-out run). Output-error fits have no noise model: their residuals are the remnant
+    coloured by the loop, so whiteness is not tested (recorded as such). A fit to
+    non-parametric outputs is tested on the *measured* signals of its runs (``meat``): its
+    targets are the FIR model's response to ``w`` itself, so their residuals are a function of
+    ``w`` whatever the rider model.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+    theta : ndarray, shape (p,)
+    outputs : sequence of ndarray, shape (N, n_outputs)
+        The simulated outputs of every run at ``theta``.
+    settings : FitSettings
+    meat : GrayBoxCost, optional
+        The same runs' measured signals (a fit to non-parametric outputs).
+
+    Returns
+    -------
+    dict
+        :meth:`ModelChecks.to_dict`, or ``{"error": ...}``.
+    """
+    from bikeopt.estimation.modelchecks import check_model
+
+    names = cost.loop.output_names
+    channels = [t.channel for t in cost.terms if t.kind == "fit" and t.weight > 0]
+    measured = (meat if meat is not None else cost).runs
+    try:
+        residuals = {c: [r.targets[c] - out[:, names.index(c)]
+                         for r, out in zip(measured, outputs, strict=True)]
+                     for c in channels}
+        checks = check_model(residuals, [r.w for r in cost.runs], cost.loop.dt)
+        held_out = held_out_vaf(cost, theta, settings) if len(cost.runs) > 1 else None
+        checks = replace(checks, held_out_vaf=held_out)
+    except (BikeoptInputError, ValueError, np.linalg.LinAlgError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    return checks.to_dict()
+
+
+def held_out_vaf(cost, theta, settings: FitSettings) -> dict:
+    """VAF [%] of each run's ``phi``, ``delta``, ``psi`` at the estimate of the other runs.
+
+    Leave one run out: IPOPT from the estimate on all runs (whose basin holds the others'
+    optimum when the model is identifiable), then the held-out run simulated at it; the
+    energy-form VAF over all held-out runs per channel. NaN where a fold's solve fails.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        With at least two runs.
+    theta : ndarray, shape (p,)
+    settings : FitSettings
+
+    Returns
+    -------
+    dict of str -> float
+    """
+    from bikeopt.estimation.multistart import run_start
+
+    lower, upper = bounds(cost)
+    names = cost.loop.output_names
+    held_runs, held_outputs = [], []
+    for i, run in enumerate(cost.runs):
+        train = cost.with_runs([r for j, r in enumerate(cost.runs) if j != i])
+        rec = run_start(train, 0, np.asarray(theta, dtype=float), lower, upper,
+                        dict(settings.ipopt) or None)
+        if rec.status != "converged":
+            return {c: float("nan") for c in VAF_CHANNELS}
+        test = cost.with_runs([run])
+        held_runs.append(run)
+        held_outputs.append(test.outputs(np.array(rec.x))[0])
+    return {c: vaf_energy(held_runs, held_outputs, names, c) for c in VAF_CHANNELS}
+
+
+def reported_quantities(problem, cost, theta, hessian, parametric, chosen,
+                        identifiability) -> dict:
+    """The quantities the data determine (:mod:`bikeopt.estimation.estimable`), JSON-ready.
+
+    Parameters
+    ----------
+    problem : IdentificationProblem
+    cost : GrayBoxCost
+    theta : ndarray, shape (p,)
+    hessian : ndarray, shape (p, p)
+    parametric : Intervals
+        The noise-model intervals (their score covariance).
+    chosen : Intervals
+        The reported intervals (their held ranges, if any).
+    identifiability : dict
+        The analysis at the estimate (its undetermined parameters).
+
+    Returns
+    -------
+    dict
+        Name -> :meth:`Quantity.to_dict`, or ``{"error": ...}`` when they cannot be formed.
+    """
+    if parametric.score_cov is None:
+        return {}
+    try:
+        point = estimable.fit_point(cost, theta, hessian, parametric.score_cov,
+                                    chosen.details.get("held"), chosen.held_draws)
+        found = estimable.fit_quantities(point, cost.units(), problem.quantities,
+                                         identifiability.get("undetermined") or ())
+    except (BikeoptInputError, np.linalg.LinAlgError) as exc:
+        return {"error": str(exc)}
+    return {k: q.to_dict() for k, q in found.items()}
 
 
 def identifiability_record(cost, theta, meat=None):
@@ -198,6 +327,41 @@ def identifiability_record(cost, theta, meat=None):
     return result.to_dict(), tuple(result.undetermined)
 
 
+def without_information(unidentified, record, units, theta, names) -> tuple:
+    """Which undetermined parameters get their bounds as their interval.
+
+    A delay the analysis does not determine sits in a cost with several minima (the
+    proprioceptive delay at 0 and 120 ms within 0.04 %): its bounds. A gain or filter
+    parameter only where the analysis gives it no finite standard deviation (a null direction:
+    with torque feedback and a free filter every gain) or one above its own magnitude: a gain
+    known to 15-25 % (60 s of a rider with a coloured remnant and an upper body, issue 23) has
+    an interval that says so, and the ranges of what a fit holds widen it honestly.
+
+    Parameters
+    ----------
+    unidentified : sequence of str
+        Parameters the analysis at the estimate does not call determined.
+    record : dict
+        The analysis (:meth:`Identifiability.to_dict`): its ``std`` per parameter.
+    units : dict of str -> str
+    theta : ndarray, shape (p,)
+    names : sequence of str
+        Free parameters, the order of ``theta``.
+
+    Returns
+    -------
+    tuple of str
+    """
+    std = record.get("std") or {}
+    out = []
+    for n in unidentified:
+        s = std.get(n)
+        value = abs(float(theta[list(names).index(n)]))
+        if units.get(n) == "s" or s is None or not np.isfinite(s) or s > value:
+            out.append(n)
+    return tuple(out)
+
+
 def undetermined_intervals(chosen, undetermined, lower, upper, names):
     """``chosen`` with every unidentified parameter's interval set to its bounds.
 
@@ -223,8 +387,9 @@ def undetermined_intervals(chosen, undetermined, lower, upper, names):
         i = list(names).index(name)
         lo[name], hi[name] = float(lower[i]), float(upper[i])
     details = {**chosen.details, "unidentified": list(undetermined),
-               "unidentified interval": "the parameter's bounds (not determined: predicted sd "
-                                        "above a tenth of its scale)"}
+               "unidentified interval": "the parameter's bounds (not determined: a delay with "
+                                        "a predicted sd above 2.5 ms, another parameter with "
+                                        "no finite sd or one above its magnitude)"}
     return replace(chosen, lower=lo, upper=hi, details=details)
 
 
@@ -288,15 +453,16 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
     else:
         info = {"source": "given"}
     stage = None
-    if isinstance(cost, StructuralCost):
+    if isinstance(cost, StructuralCost) and cost.structure:
         records, rejected, stage = structural_multistart(problem, cost, settings, progress)
     else:
         records, rejected = multistart(cost, settings.starts, settings.seed,
                                        ipopt_options=dict(settings.ipopt) or None,
                                        progress=progress, max_rounds=settings.max_rounds)
-    meat = measured_meat(problem, cost, products) if settings.scores != "fit" else None
+    meat = measured_meat(problem, cost, products)
     replay = None
-    if isinstance(problem.data, Experiment) and not problem.rider.structure and (
+    if isinstance(problem.data, Experiment) and not (problem.rider.structure
+                                                     or problem.rider.held) and (
             settings.correct == "on" or (settings.correct == "auto"
                                          and isinstance(problem.data, NonparametricOutputs))):
         replay = Replay.of(problem, cost, products)

@@ -73,6 +73,12 @@ class Intervals:
     cov_free : ndarray, shape (p, p), optional
         The same covariance with every gain free, ``H^-1 Var(grad V_N) H^-1`` (the bias
         correction's statistic covariance); None for the classical forms.
+    score_cov : ndarray, shape (p, p), optional
+        ``Var(sum_t g_t)`` of the noise model (``parametric`` only), for the quantities of
+        :mod:`bikeopt.estimation.estimable`.
+    held_draws : tuple of ndarray, optional
+        ``(h, moves)``: the quadrature's held values, shape (n, k), and the estimate's moves
+        over them, shape (n, p) (:func:`bikeopt.estimation.held.with_held`).
     """
 
     method: str
@@ -86,6 +92,8 @@ class Intervals:
     correlation: np.ndarray = field(default=None, repr=False)
     cov: np.ndarray = field(default=None, repr=False)
     cov_free: np.ndarray = field(default=None, repr=False)
+    score_cov: np.ndarray = field(default=None, repr=False)
+    held_draws: tuple = field(default=None, repr=False)
 
     def pairs(self) -> dict:
         """Gain -> ``[lower, upper]`` (the ``interval_95`` of a result)."""
@@ -168,12 +176,13 @@ def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=
     -------
     Intervals
     """
-    cov, cov_free, noise = parametric.covariance(cost, theta, hessian, at_bound, meat)
+    cov, cov_free, noise, score_cov = parametric.covariance(cost, theta, hessian, at_bound,
+                                                            meat)
     out = _wald(list(cost.free), theta, cov, normal_critical_value(level), "parametric", level,
                 {"remnant_std": noise.remnant_std, "sensor_std": noise.sensor_std,
                  "input_std": noise.input_std,
                  "noise from": "measured residuals" if meat else "fit residuals"})
-    out = replace(out, cov_free=cov_free)
+    out = replace(out, cov_free=cov_free, score_cov=score_cov)
     return _bounded(out, cost, theta, hessian, lower, upper, at_bound, cov_free, profile)
 
 

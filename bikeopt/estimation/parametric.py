@@ -215,6 +215,9 @@ def covariance(cost, theta, hessian, at_bound=None, meat=None):
     cov_free : ndarray, shape (p, p)
         Every gain free (the local curvature's variance of a gain at its bound).
     noise : NoiseModel
+    score_cov : ndarray, shape (p, p)
+        ``Var(sum_t g_t)`` (:func:`score_covariance`), for functions of the parameters on an
+        identified subspace (:mod:`bikeopt.estimation.estimable`).
     """
     noise = estimate(cost, theta, meat)
     S = score_covariance(cost, theta, noise)
@@ -231,4 +234,4 @@ def covariance(cost, theta, hessian, at_bound=None, meat=None):
             out[idx] = 0.5 * (c + c.T)
         return out
 
-    return sandwich(free), sandwich(np.ones(p, bool)), noise
+    return sandwich(free), sandwich(np.ones(p, bool)), noise, S

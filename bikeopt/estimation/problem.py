@@ -24,6 +24,7 @@ from bikeopt.estimation.experiment import (
     NonparametricOutputs,
     experiment_from_dict,
 )
+from bikeopt.estimation.expressions import parse_expression, symbols_of
 from bikeopt.estimation.given import GivenRuns
 from bikeopt.estimation.structural import StructuralCost
 from bikeopt.loop.closedloop import ClosedLoop
@@ -76,6 +77,11 @@ class IdentificationProblem:
         What the problem is, for reports.
     published : tuple of (str, float)
         Published estimates to compare with (gain, value), e.g. from thesis Table 3.4.
+    quantities : tuple of (str, str, str)
+        Functions of the parameters to report with estimates and intervals besides those the
+        fit finds itself, as ``(name, expression, unit)``: e.g. ``("K_phi/K_delta",
+        "K_phi / K_delta", "-")``; expressions in the names of the free, held and fixed
+        parameters (:func:`bikeopt.estimation.expressions.parse_expression`).
     """
 
     name: str
@@ -89,6 +95,7 @@ class IdentificationProblem:
     condition: str = ""
     description: str = ""
     published: tuple = ()
+    quantities: tuple = ()
 
     def __post_init__(self):
         where = f"problem {self.name!r}" if isinstance(self.name, str) else "problem"
@@ -120,6 +127,8 @@ class IdentificationProblem:
         object.__setattr__(self, "cost", cost)
         object.__setattr__(self, "published", tuple((str(g), float(v))
                                                     for g, v in self.published))
+        object.__setattr__(self, "quantities", checked_quantities(self.quantities, self.rider,
+                                                                  where))
 
     @property
     def model(self) -> str:
@@ -211,7 +220,7 @@ class IdentificationProblem:
         loop = self.loop()
         channels = tuple(c for c in TARGET_CHANNELS if c in loop.output_names)
         runs, info = self.data.load(self.speed, channels, products, rate=1.0 / self.dt)
-        if self.rider.structure:
+        if self.rider.structure or self.rider.held:
             return StructuralCost(self.plant, self.speed, self.rider, self.neuromuscular,
                                   self.dt, runs, self.cost), info
         return GrayBoxCost(loop, runs, self.cost, loop.rider.free_gains), info
@@ -223,7 +232,11 @@ class IdentificationProblem:
                 "plant": self.plant.to_dict(), "rider": self.rider.to_dict(),
                 "neuromuscular": asdict(self.neuromuscular),
                 "cost": [asdict(t) for t in self.cost], "data": self.data.to_dict(),
-                "description": self.description, "published": [list(p) for p in self.published]}
+                "description": self.description, "published": [list(p) for p in self.published],
+                # Only when asked for, so that the records of problems without them keep their
+                # identity.
+                **({"quantities": [list(q) for q in self.quantities]} if self.quantities
+                   else {})}
 
     @classmethod
     def from_dict(cls, data: dict) -> IdentificationProblem:
@@ -244,7 +257,8 @@ class IdentificationProblem:
                    neuromuscular=NeuromuscularParameters(**data["neuromuscular"]),
                    dt=data["dt"], condition=data.get("condition", ""),
                    description=data.get("description", ""),
-                   published=tuple(tuple(p) for p in data.get("published", ())))
+                   published=tuple(tuple(p) for p in data.get("published", ())),
+                   quantities=tuple(tuple(q) for q in data.get("quantities", ())))
 
     def describe(self) -> list[str]:
         """The method, line by line (for ``bikeopt run`` and reports)."""
@@ -273,3 +287,33 @@ class IdentificationProblem:
 
 def _b(v: float) -> str:
     return f"{v:g}" if math.isfinite(v) else ("-inf" if v < 0 else "inf")
+
+
+def checked_quantities(quantities, rider, where: str) -> tuple:
+    """A problem's own quantities, validated: names, expressions in the rider's parameters.
+
+    Parameters
+    ----------
+    quantities : sequence of (str, str, str)
+        ``(name, expression, unit)``.
+    rider : RiderModel
+    where : str
+        For the error message.
+
+    Returns
+    -------
+    tuple of (str, str, str)
+    """
+    names = (*rider.gain_names, *(p.name for p in rider.structure),
+             *(p.name for p in rider.held), "omega_c", "zeta")
+    symbols = symbols_of(names)
+    out = []
+    for q in quantities:
+        if (not isinstance(q, (tuple, list)) or len(q) != 3
+                or not all(isinstance(x, str) and x.strip() for x in q)):
+            raise BikeoptInputError("quantities", q, "(name, expression, unit) strings", where)
+        parse_expression(q[1], symbols)
+        out.append(tuple(q))
+    if len({q[0] for q in out}) != len(out):
+        raise BikeoptInputError("quantities", [q[0] for q in out], "distinct names", where)
+    return tuple(out)

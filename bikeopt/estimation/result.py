@@ -109,6 +109,13 @@ class FitResult:
         Cost evaluations, wall time, Hessian condition, data provenance.
     provenance : dict
         Versions, seed, problem file and hash.
+    quantities : dict
+        What the data determine beyond the parameters one by one, by name
+        (:mod:`bikeopt.estimation.estimable`): the normalized gains ``K_i/(1+K_Tdelta)`` and the
+        filter combinations of a rider with torque feedback, the problem's own quantities, and
+        the Hessian's eigen-combinations where a parameter is not determined; each with its
+        expression, unit, value, standard deviation, 95 % interval and whether it is
+        determined (:meth:`~bikeopt.estimation.estimable.Quantity.to_dict`).
     """
 
     problem: IdentificationProblem
@@ -133,6 +140,7 @@ class FitResult:
     estimate_corrected: dict | None = None
     diagnostics: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
+    quantities: dict = field(default_factory=dict)
 
     @property
     def succeeded(self) -> bool:

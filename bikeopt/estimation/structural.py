@@ -54,8 +54,8 @@ class StructuralCost(GrayBoxCost):
     """
 
     def __init__(self, plant, speed, rider, neuromuscular, dt, runs, terms):
-        if not rider.structure:
-            raise BikeoptInputError("rider", rider.kind, "a model with free delays or "
+        if not rider.structure and not rider.held:
+            raise BikeoptInputError("rider", rider.kind, "a model with free or held delays or "
                                     "neuromuscular parameters (else use GrayBoxCost)")
         if rider.predictor and rider.internal_model not in (None, plant):
             raise BikeoptInputError("internal model", rider.internal_model.name,
@@ -108,7 +108,8 @@ class StructuralCost(GrayBoxCost):
         if key not in self._loops:
             delays = self.rider.delays.as_dict()
             nm = {"omega_c": self.base_neuromuscular.omega_c,
-                  "zeta": self.base_neuromuscular.zeta}
+                  "zeta": self.base_neuromuscular.zeta,
+                  **{p.name: p.value for p in self.held if p.kind == "neuromuscular"}}
             for p, v in zip(self.structure, key, strict=True):
                 v = min(max(v, p.lower), p.upper)  # IPOPT may step 1e-8 past a bound
                 if p.kind == "delay":
@@ -148,9 +149,33 @@ class StructuralCost(GrayBoxCost):
                               self.dt, runs, self.terms if terms is None else terms)
 
     def held_values(self) -> np.ndarray:
-        """The values the held parameters are held at (:attr:`held`) [s]."""
+        """The values the held parameters are held at (:attr:`held`), in their units."""
         delays = self.rider.delays.as_dict()
-        return np.array([delays[p.channels[0]] for p in self.held])
+        return np.array([delays[p.channels[0]] if p.kind == "delay" else p.value
+                         for p in self.held])
+
+    def with_held_at(self, values: dict) -> StructuralCost:
+        """This cost with held parameters held at other values (their ranges kept).
+
+        Parameters
+        ----------
+        values : dict of str -> float
+            Held parameter name -> value, in its unit (within its range).
+
+        Returns
+        -------
+        StructuralCost
+        """
+        delays, held = self.rider.delays.as_dict(), []
+        for p in self.held:
+            if p.name in values and p.kind == "delay":
+                delays.update({c: float(values[p.name]) for c in p.channels})
+            held.append(replace(p, value=float(values[p.name]))
+                        if p.name in values and p.kind == "neuromuscular" else p)
+        rider = replace(self.rider, delays=DelaySet.from_dict(delays, self.rider.channels),
+                        held=tuple(held))
+        return StructuralCost(self.plant, self.speed, rider, self.base_neuromuscular, self.dt,
+                              self.runs, self.terms)
 
     def with_held_free(self) -> StructuralCost:
         """This cost with its held parameters freed after the others, bounded by their ranges.
@@ -165,8 +190,10 @@ class StructuralCost(GrayBoxCost):
         freed = tuple(FreeParameter(p.name, p.kind, p.channels, p.lower, p.upper, p.lower,
                                     p.upper) for p in self.held)
         rider = replace(self.rider, structure=self.structure + freed, held=())
-        return StructuralCost(self.plant, self.speed, rider, self.base_neuromuscular, self.dt,
-                              self.runs, self.terms)
+        # A freed filter parameter starts from the value it was held at.
+        nm = replace(self.base_neuromuscular, **{p.name: p.value for p in self.held
+                                                 if p.kind == "neuromuscular"})
+        return StructuralCost(self.plant, self.speed, rider, nm, self.dt, self.runs, self.terms)
 
     # -- the parameter vector -------------------------------------------------------------------
     def full_gains(self, theta) -> np.ndarray:

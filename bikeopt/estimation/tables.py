@@ -32,7 +32,7 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
         Fits of one model and estimator (several conditions, speeds and riders).
     """
     by = defaultdict(dict)
-    conditions, gains = [], []
+    conditions, gains, quantities = [], [], []
     for r in results:
         cond = r.problem.condition or r.problem.name
         by[r.problem.speed, _rider(r)][cond] = r
@@ -41,6 +41,9 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
         for g in list(r.estimates) + list(r.fixed):
             if g not in gains:
                 gains.append(g)
+        for q, d in (getattr(r, "quantities", None) or {}).items():
+            if isinstance(d, dict) and d.get("kind") != "eigen" and q not in quantities:
+                quantities.append(q)
     riders = any(rider for _, rider in by)
     corrected = any(r.estimate_corrected for r in results)
     header = ["speed [m/s]"] + (["rider"] if riders else []) + ["row"]
@@ -66,6 +69,19 @@ def gain_table(results) -> tuple[list[str], list[list[str]]]:
                 if corrected:
                     row.append(_fmt((r.estimate_corrected or {}).get(g), *k))
                 row += [_fmt(lo, *k), _fmt(hi, *k), _fmt(r.cv_thesis.get(g), 1e4)]
+            rows.append(row)
+        # What the data determine (estimable.py): value and interval, no thesis CV.
+        for q in quantities:
+            row = list(lead) + [q]
+            for c in conditions:
+                r = by[speed, rider].get(c)
+                d = (getattr(r, "quantities", None) or {}).get(q) if r else None
+                if not d:
+                    row += ["-"] * width
+                    continue
+                lo, hi = d.get("interval") or (None, None)
+                row += [_fmt(d.get("value"))] + (["-"] if corrected else []) + [
+                    _fmt(lo), _fmt(hi), "" if d.get("determined") else "not determined"]
             rows.append(row)
         for ch in ("phi", "delta", "psi"):
             row = list(lead) + [f"VAF_{ch} [%]"]
@@ -97,7 +113,9 @@ def table_texts(results) -> tuple[str, str]:
     methods = ", ".join(sorted({r.interval_method for r in results}))
     md = [f"Estimator: {', '.join(estimators)}. Conditions: {legend}. 95 % intervals: "
           f"{methods} (docs/uncertainty.md). CV by eq. 3.14-3.16 in units of 1e-4 (the thesis's "
-          "form, for comparison). VAF energy form (eq. 3.13) against the fitted data.", "",
+          "form, for comparison). VAF energy form (eq. 3.13) against the fitted data. Rows "
+          "such as K_phi/(1+K_Tdelta): what the data determine beside the gains "
+          "(docs/structure.md, 'What the data determine').", "",
           "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(r) + " |" for r in rows]
     return csv, "\n".join(md) + "\n"

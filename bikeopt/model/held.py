@@ -16,35 +16,61 @@ from dataclasses import dataclass
 from bikeopt.errors import BikeoptInputError, require_finite
 from bikeopt.model.structure import delay_groups
 
+UNITS = {"omega_c": "rad/s", "zeta": "-"}
+"""Units of the filter parameters a fit can hold."""
+
 
 @dataclass(frozen=True)
 class HeldParameter:
-    """A delay held at the rider model's value, believed uniformly within ``[lower, upper]``.
+    """A delay or filter parameter held at a value, believed uniformly within a range.
 
     Attributes
     ----------
     name : str
-        ``tau_<group>``.
+        ``tau_<group>``, ``omega_c`` or ``zeta``.
     channels : tuple of str
-        The channels whose common delay it is.
+        The channels whose common delay it is (empty for a filter parameter).
     lower, upper : float
-        The range of the true delay [s].
+        The range of the true value, in :attr:`unit`.
+    kind : {"delay", "neuromuscular"}
+        A delay is held at the rider model's delay; a filter parameter at :attr:`value`.
+    value : float or None
+        The value a filter parameter is held at (the problem's filter is not the rider
+        model's); None for a delay.
     """
 
     name: str
     channels: tuple
     lower: float
     upper: float
-
-    kind = "delay"
-    unit = "s"
+    kind: str = "delay"
+    value: float | None = None
 
     def __post_init__(self):
         for label in ("lower", "upper"):
             require_finite(f"{label} of {self.name}", getattr(self, label))
-        if not 0 <= self.lower < self.upper:
+        if self.kind not in ("delay", "neuromuscular"):
+            raise BikeoptInputError(f"kind of held {self.name}", self.kind,
+                                    "'delay' or 'neuromuscular'")
+        if self.kind == "delay":
+            if not 0 <= self.lower < self.upper:
+                raise BikeoptInputError(f"range of held {self.name}", (self.lower, self.upper),
+                                        "0 <= lower < upper [s]")
+            return
+        if self.name not in UNITS or self.channels:
+            raise BikeoptInputError("held filter parameter", self.name,
+                                    "'omega_c' or 'zeta', without channels")
+        if not 0 < self.lower < self.upper:
             raise BikeoptInputError(f"range of held {self.name}", (self.lower, self.upper),
-                                    "0 <= lower < upper [s]")
+                                    f"0 < lower < upper [{UNITS[self.name]}]")
+        if self.value is None or not self.lower <= self.value <= self.upper:
+            raise BikeoptInputError(f"value of held {self.name}", self.value,
+                                    f"a value in [{self.lower:g}, {self.upper:g}]")
+
+    @property
+    def unit(self) -> str:
+        """``s``, ``rad/s`` or ``-``."""
+        return "s" if self.kind == "delay" else UNITS[self.name]
 
     @property
     def middle(self) -> float:
@@ -53,13 +79,14 @@ class HeldParameter:
 
     @property
     def variance(self) -> float:
-        """``(upper - lower)^2 / 12`` [s^2]."""
+        """``(upper - lower)^2 / 12`` [unit^2]."""
         return (self.upper - self.lower) ** 2 / 12.0
 
     def to_dict(self) -> dict:
         """JSON-ready fields."""
         return {"name": self.name, "kind": self.kind, "channels": list(self.channels),
-                "range": [self.lower, self.upper]}
+                "range": [self.lower, self.upper],
+                **({"value": self.value} if self.value is not None else {})}
 
     @classmethod
     def from_dict(cls, data: dict) -> HeldParameter:
@@ -73,7 +100,8 @@ class HeldParameter:
         -------
         HeldParameter
         """
-        return cls(data["name"], tuple(data["channels"]), *data["range"])
+        return cls(data["name"], tuple(data["channels"]), *data["range"],
+                   kind=data.get("kind", "delay"), value=data.get("value"))
 
 
 def held_delays(channels, ranges: dict, grouping: str = "modality") -> tuple:
@@ -106,6 +134,32 @@ def held_delays(channels, ranges: dict, grouping: str = "modality") -> tuple:
     return tuple(out)
 
 
+def held_neuromuscular(ranges: dict) -> tuple:
+    """Held filter parameters, each at its range's middle.
+
+    Parameters
+    ----------
+    ranges : dict of str -> (float, float)
+        ``omega_c`` [rad/s] and/or ``zeta`` [-] -> ``(lower, upper)`` of the true value.
+
+    Returns
+    -------
+    tuple of HeldParameter
+    """
+    out = []
+    for name, value in ranges.items():
+        if name not in UNITS:
+            raise BikeoptInputError("held filter parameter", name, "'omega_c' or 'zeta'")
+        try:
+            lo, hi = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise BikeoptInputError(f"range of held {name}", value,
+                                    f"a pair (lower, upper) [{UNITS[name]}]") from None
+        out.append(HeldParameter(name, (), lo, hi, kind="neuromuscular",
+                                 value=0.5 * (lo + hi)))
+    return tuple(out)
+
+
 def check_held(held, structure, kind: str, delays: dict) -> None:
     """Refuse held parameters a rider model cannot have.
 
@@ -132,6 +186,8 @@ def check_held(held, structure, kind: str, delays: dict) -> None:
     for p in held:
         if not isinstance(p, HeldParameter):
             raise BikeoptInputError("held parameters", p, "HeldParameter entries")
+        if p.kind == "neuromuscular":
+            continue  # validated by HeldParameter itself
         if kind == "zero-delay" or any(c not in delays for c in p.channels):
             raise BikeoptInputError(f"held delay {p.name}", p.channels,
                                     f"delayed channels of the {kind} model")

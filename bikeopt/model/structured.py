@@ -11,7 +11,7 @@ from dataclasses import replace
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.model.delays import DelaySet
-from bikeopt.model.held import held_delays
+from bikeopt.model.held import held_delays, held_neuromuscular
 from bikeopt.model.structure import free_delays, free_neuromuscular
 
 
@@ -73,6 +73,29 @@ class StructureOptions:
                        structure=tuple(p for p in self.structure if p.name not in names),
                        held=tuple(p for p in self.held if p.name not in names) + held)
 
+    def with_held_neuromuscular(self, ranges: dict) -> StructureOptions:
+        """This model with filter parameters held, each true within a stated range.
+
+        The fit holds each at its range's middle (the problem's filter does not enter) and
+        carries the range into every interval, re-optimising the estimate over it
+        (:mod:`bikeopt.estimation.held`): with torque feedback, ``omega_c`` held within
+        1.7-2.7 Hz lets the gains move by the factor ``(2.7 / 1.7)^2`` along the family of
+        docs/structure.md, far from linear.
+
+        Parameters
+        ----------
+        ranges : dict of str -> (float, float)
+            ``omega_c`` [rad/s] and/or ``zeta`` [-] -> ``(lower, upper)``.
+
+        Returns
+        -------
+        RiderModel
+        """
+        held = held_neuromuscular(ranges)
+        names = {p.name for p in held}
+        return replace(self, structure=tuple(p for p in self.structure if p.name not in names),
+                       held=tuple(p for p in self.held if p.name not in names) + held)
+
     def with_free_neuromuscular(self, names=("omega_c", "zeta"), bounds=None, start_box=None
                                 ) -> StructureOptions:
         """This model with neuromuscular parameters estimated.
@@ -88,4 +111,7 @@ class StructureOptions:
         RiderModel
         """
         kept = tuple(p for p in self.structure if p.kind != "neuromuscular")
-        return replace(self, structure=kept + free_neuromuscular(names, bounds, start_box))
+        new = free_neuromuscular(names, bounds, start_box)
+        freed = {p.name for p in new}
+        return replace(self, structure=kept + new,
+                       held=tuple(p for p in self.held if p.name not in freed))

@@ -63,7 +63,10 @@ def gains_vs_speed(results, title=""):
     """Each gain against speed per condition, with its 95 % interval as the error bar.
 
     Where a fit has a bias-corrected estimate the bar is drawn around it (the interval's
-    centre) and the uncorrected estimate is a hollow marker.
+    centre) and the uncorrected estimate is a hollow marker. The quantities the data determine
+    beside the gains (``FitResult.quantities``: the normalized gains ``K_i/(1+K_Tdelta)`` and
+    the filter combinations of a rider with torque feedback, the problem's own) get panels of
+    their own after the gains, titled with what they are.
 
     Parameters
     ----------
@@ -81,15 +84,30 @@ def gains_vs_speed(results, title=""):
     for r in results:
         by[r.problem.condition].append(r)
     gains = list(dict.fromkeys(g for r in results for g in r.estimates))
+    named = list(dict.fromkeys(q for r in results for q, d in (r.quantities or {}).items()
+                               if isinstance(d, dict) and d.get("kind") not in (None, "eigen")))
+    n_gains = len(gains)
+    gains = gains + named
     cols = min(3, len(gains))
     rows = -(-len(gains) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), squeeze=False)
     for ax, g in zip(axes.flat, gains, strict=False):
+        quantity = gains.index(g) >= n_gains
         for cond, rs in by.items():
-            rs = sorted((r for r in rs if g in r.estimates), key=lambda r: r.problem.speed)
+            rs = sorted((r for r in rs if g in (r.quantities if quantity else r.estimates)),
+                        key=lambda r: r.problem.speed)
             if not rs:
                 continue
             speeds = [r.problem.speed for r in rs]
+            if quantity:
+                ds = [r.quantities[g] for r in rs]
+                centre = np.array([_num(d.get("value")) for d in ds])
+                lo, hi = (np.array([_num(b) for b in col]) for col in
+                          zip(*[d.get("interval") or (None, None) for d in ds], strict=True))
+                ax.errorbar(speeds, centre, yerr=np.clip(np.nan_to_num(
+                    [centre - lo, hi - centre], posinf=0.0, neginf=0.0), 0.0, None),
+                    marker="s", capsize=3, label=cond)
+                continue
             # The interval sits around the corrected estimate where the estimator has one; the
             # uncorrected estimate is drawn hollow beside it.
             centre = np.array([(r.estimate_corrected or r.estimates)[g] for r in rs])
@@ -100,7 +118,8 @@ def gains_vs_speed(results, title=""):
             if any(r.estimate_corrected for r in rs):
                 ax.plot(speeds, [r.estimates[g] for r in rs], "o", mfc="none",
                         color=bar[0].get_color(), label=f"{cond}, uncorrected")
-        ax.set_title(g, fontsize=9)
+        ax.set_title(f"{g} (determined by the data)" if gains.index(g) >= n_gains else g,
+                     fontsize=9)
         ax.set_xlabel("speed [m/s]", fontsize=8)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(gains):]:
@@ -115,6 +134,11 @@ def gains_vs_speed(results, title=""):
                  fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def _num(v) -> float:
+    """A JSON number, None as NaN."""
+    return float("nan") if v is None else float(v)
 
 
 def vaf_boxplot(results, channels=("delta", "phi")):
