@@ -15,25 +15,21 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_structure_fit import COST, SPEED, TRUE_NM
 
 from bikeopt.data.pulses import LATERAL_PULSES, draw_pulses, pulse_train
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation import FitRun, FitSettings, GivenRuns, fit, fit_term
+from bikeopt.estimation import FitRun, FitSettings, GivenRuns, fit
 from bikeopt.estimation import estimable as est
 from bikeopt.estimation.multistart import bounds, run_start
 from bikeopt.estimation.parametric import covariance
 from bikeopt.model import riders
 from bikeopt.model.delays import DelaySet
-from bikeopt.model.neuromuscular import NeuromuscularParameters
 from bikeopt.thesis.conditions import lateral_problem
 from bikeopt.thesis.published import lateral_gains
 
-SPEED = 2.8
-COST = (fit_term("phi", 1.0, 0.4), fit_term("delta", 1.0, 0.4), fit_term("psi", 1.0, 0.4),
-        fit_term("T_delta", 1.0, 10.0))
 DELAYS = {"phidot": 0.060, "deltadot": 0.030, "delta": 0.030, "T_delta": 0.030,
           "phi": 0.225, "psi": 0.225}
-TRUE_NM = NeuromuscularParameters(2 * math.pi * 2.41, 0.652)
 NOISE = {"phi": 2e-4, "delta": 2e-4, "psi": 2e-4, "T_delta": 1e-2}
 """Small white sensor noise [rad, N m]: the noise model needs residuals to have a level."""
 OMEGA_RANGE = (2 * math.pi * 1.7, 2 * math.pi * 2.7)
