@@ -16,7 +16,8 @@ the measured signals (estimator ``oe-measured``):
 ``ranges``
     ``problems/vdrop_own_riders.py``: the same free delays, ``zeta`` free, ``omega_c`` held
     within 1.7-2.7 Hz and the proprioceptive and Golgi delays within 20-40 ms, the ranges
-    carried into every interval by re-optimising over them.
+    carried into every interval by re-optimising over them, and its noise model: a low-pass
+    remnant whose corner is fitted (the other two take the remnant as white).
 
 and, for the model checks' false-alarm rate, the fixed fit of a correctly specified rider
 (``default`` difficulty: the thesis's structure, white remnant; the same seed). For every
@@ -84,6 +85,8 @@ def _summary(result) -> dict:
                                          (checks.get("cross_correlation") or {}).items()}},
             "held_check": next((u["details"]["held_check"] for u in result.uncertainty.values()
                                 if "held_check" in u.get("details", {})), None),
+            "noise": {k: (result.uncertainty.get("parametric") or {}).get("details", {}).get(k)
+                      for k in ("remnant_std", "remnant_corner")},
             "seconds": result.diagnostics.get("wall_seconds")}
 
 
@@ -110,10 +113,14 @@ def realization(case: str, seed: int, starts: int) -> list:
         fixed = determinable.with_changes(rider=replace(determinable.rider, structure=(),
                                                         held=()))
         ranges = vdrop_own_riders.problem(speed=speed, dataset=folder)
-        for name, problem in (("fixed", fixed), ("determinable", determinable),
-                              ("ranges", ranges)):
+        # The problems' own noise models: the thesis's white remnant for the first two, the
+        # fitted low-pass of problems/vdrop_own_riders.py for the third.
+        own = settings.with_changes(remnant=vdrop_own_riders.SETTINGS.remnant)
+        for name, problem, how in (("fixed", fixed, settings),
+                                   ("determinable", determinable, settings),
+                                   ("ranges", ranges, own)):
             try:
-                row[name] = _summary(fit(problem, settings))
+                row[name] = _summary(fit(problem, how))
             except Exception as exc:  # one failed fit is recorded; the others go on
                 row[name] = {"error": f"{type(exc).__name__}: {exc}", "converged": 0}
         folder, truth_c = _dataset(speed, seed, "default", tmp)

@@ -36,6 +36,11 @@ Data
 Objective
     Output error on ``phi``, ``delta``, ``psi`` (scale 0.4) and ``T_delta`` (scale 10), the
     scales of eq. 3.12: the torque carries the neuromuscular filter's signature.
+Noise model
+    The intervals' remnant is a first-order low-pass whose corner is fitted to the residuals'
+    spectra (``FitSettings(remnant="lowpass")``, :mod:`bikeopt.estimation.parametric`): a
+    human remnant is not white, and a white model of a low-passed one makes every interval
+    too narrow (by a factor of about 1.5 on the realistic riders, docs/realistic.md).
 What it reports
     Besides the gains with intervals that carry the ranges: the normalized gains
     ``K_i / (1 + K_Tdelta)`` and ``omega_c^2 (1 + K_Tdelta)``, ``zeta omega_c``, which the
@@ -55,7 +60,7 @@ from bikeopt.model.riders import vdrop
 from bikeopt.thesis.conditions import lateral_problem
 
 GRID = {"speed": [2.8, 3.6, 4.7, 5.7]}
-SETTINGS = FitSettings(starts=16, seed=0, structure_starts=4)
+SETTINGS = FitSettings(starts=16, seed=0, structure_starts=4, remnant="lowpass")
 
 RANGES = {"proprioceptive": (0.020, 0.040), "golgi": (0.020, 0.040),
           "omega_c": (2 * math.pi * 1.7, 2 * math.pi * 2.7)}

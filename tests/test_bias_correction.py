@@ -57,6 +57,13 @@ def test_corrected_estimate_lands_on_the_generating_gains(tmp_path, speed, seed,
     for gain, (lo, hi) in result.interval_95.items():
         assert lo <= result.estimate_corrected[gain] <= hi, gain
         assert lo <= truth[gain] <= hi, gain
+    # The quantities the data determine are at the corrected estimate too: the normalized
+    # gains land on the generating ones, which their intervals hold.
+    for gain in ("K_phidot", "K_phi", "K_delta", "K_psi"):
+        q = result.quantities[f"{gain}/(1+K_Tdelta)"]
+        normalized = truth[gain] / (1.0 + truth["K_Tdelta"])
+        assert q["value"] == pytest.approx(normalized, rel=2e-3), gain
+        assert q["interval"][0] <= normalized <= q["interval"][1], gain
 
 
 def test_a_correction_that_finds_no_gains_is_not_applied(tmp_path):

@@ -358,3 +358,45 @@ def test_figure_has_a_panel_and_a_band_per_channel(w, model_error, tmp_path):
     assert fig.axes[-1].get_xlabel() == "lag of the perturbation w [s]"
     assert checks.verdict in fig.get_suptitle()
     assert checks.rejected and "oscillating" in checks.verdict
+
+
+def test_at_a_joint_estimate_the_sensitivities_are_projected_out(w):
+    # Two channels fitted jointly with shared parameters: y1 quiet, y2 noisy. The estimate's
+    # error, driven by y2's noise, leaves J1 dtheta in y1's residuals: a response to w that a
+    # correct model has at its estimate. Projected off J1, the test keeps its level; without
+    # the projection it rejects far more often (module docstring, "At an estimate").
+    delays = (0, int(round(0.15 / DT)))
+    J1 = [np.column_stack([ss.lfilter(*ss.butter(2, f, fs=FS), x) for f in (0.8, 2.5)])
+          for x in w]
+    J2 = [np.column_stack([np.concatenate((np.zeros(d), ss.lfilter(*ss.butter(1, 1.2, fs=FS),
+                                                                   x)[:x.size - d]))
+                           for d in delays]) for x in w]
+    theta = np.array([1.0, -0.5])
+    rng = np.random.default_rng(11)
+    n = 200
+    rejected = {"projected": 0, "plain": 0}
+    for _ in range(n):
+        e1 = [0.02 * rng.standard_normal(x.size) for x in w]
+        e2 = [2.0 * _noise(rng, "lowpass", x.size) for x in w]
+        y1 = [j @ theta + e for j, e in zip(J1, e1, strict=True)]
+        y2 = [j @ theta + e for j, e in zip(J2, e2, strict=True)]
+        A = np.vstack(J1 + J2)
+        est = np.linalg.lstsq(A, np.concatenate(y1 + y2), rcond=None)[0]
+        r1 = [y - j @ est for y, j in zip(y1, J1, strict=True)]
+        rejected["projected"] += check_model({"y1": r1}, w, DT, level=LEVEL,
+                                             sensitivities={"y1": J1}).rejected
+        rejected["plain"] += check_model({"y1": r1}, w, DT, level=LEVEL).rejected
+    lo, hi = _binomial_range(n)
+    assert lo <= rejected["projected"] <= hi, rejected
+    assert rejected["plain"] > 3 * hi, rejected
+    test = check_model({"y1": r1}, w, DT, sensitivities={"y1": J1}).cross_correlation["y1"]
+    assert test.parameters == 2
+    assert CrossCorrelationTest.from_dict(test.to_dict()) == test
+
+
+def test_sensitivities_that_do_not_match_the_runs_are_refused(w):
+    r = [np.zeros(x.size) + 1e-3 * np.arange(x.size) % 7 for x in w]
+    with pytest.raises(BikeoptInputError, match="sensitivities"):
+        check_model({"y": r}, w, DT, sensitivities={"y": [np.ones((5, 2))] * len(w)})
+    with pytest.raises(BikeoptInputError, match="sensitivities"):
+        check_model({"y": r}, w, DT, sensitivities={"z": [np.ones((x.size, 2)) for x in w]})

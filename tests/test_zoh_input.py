@@ -13,6 +13,7 @@ import pytest
 from bikeopt.data import load_dataset, synthetic
 from bikeopt.data.resample import resample, step_mean
 from bikeopt.data.synthetic import SENSOR_STD
+from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation import FitSettings, MeasuredSignals, fit, without_effort
 from bikeopt.model.riders import vdrop
 from bikeopt.thesis.conditions import LATERAL_COST, lateral_problem
@@ -36,9 +37,16 @@ def test_noise_free_record_fitted_without_effort_lands_on_the_generating_gains(t
     folder = synthetic.synthesize(settings, tmp_path / "data", workers=1)
     truth = lateral_gains("3.4", "haptics-on", speed)
     assert load_dataset(folder).truth["runs"][f"rider01_v{speed:g}_haptics-on"]["gains"] == truth
+    # A dataset folder may be given as a path or as its string.
+    dataset = folder if speed == 2.8 else str(folder)
     problem = lateral_problem(vdrop(), "haptics-on", speed, cost=without_effort(LATERAL_COST),
-                              data=MeasuredSignals(dataset=str(folder), rider="rider01"))
+                              data=MeasuredSignals(dataset=dataset, rider="rider01"))
     result = fit(problem, FitSettings(starts=8))
     assert result.estimator == "oe-measured"
     for gain, value in truth.items():
         assert result.estimates[gain] == pytest.approx(value, rel=1e-3), gain
+
+
+def test_a_dataset_that_is_not_a_folder_name_is_refused():
+    with pytest.raises(BikeoptInputError, match="dataset"):
+        MeasuredSignals(dataset=3)

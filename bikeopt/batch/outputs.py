@@ -152,6 +152,7 @@ def fit_lines(results) -> list[str]:
             middle = f"  {corrected[g]:>10.4g}" if g in corrected else ""
             lines.append(f"    {g:<12} {v:>10.4g}{middle}  [{lo:.4g}, {hi:.4g}] {unit}{note}")
         lines += ["    " + line for line in held_lines(r.problem)]
+        lines += ["    " + line for line in noise_lines(r)]
         lines += ["    " + line for line in quantity_lines(r.quantities)]
         checks = r.diagnostics.get("model_checks")
         if isinstance(checks, dict) and checks.get("verdict"):
@@ -218,6 +219,25 @@ def held_lines(problem) -> list[str]:
     if ranged:
         out.append("held within a stated range (carried by the intervals): " + ", ".join(ranged))
     return out
+
+
+def noise_lines(result) -> list[str]:
+    """The remnant of the noise-model intervals, where it is not the default white one.
+
+    Parameters
+    ----------
+    result : FitResult
+
+    Returns
+    -------
+    list of str
+    """
+    details = (result.uncertainty.get("parametric") or {}).get("details") or {}
+    corner = details.get("remnant_corner")
+    if not corner:
+        return []
+    return [f"noise model: remnant low-passed at {corner:.3g} Hz, {details['remnant_std']:.3g} "
+            "N m (both fitted to the residuals)"]
 
 
 def quantity_lines(quantities: dict) -> list[str]:

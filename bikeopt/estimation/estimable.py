@@ -225,7 +225,7 @@ class FitPoint:
     draws: tuple | None = None
 
 
-def noise_covariance(hessian, score_cov, n_samples: int, at_bound):
+def noise_covariance(hessian, score_cov, n_samples: int):
     """The noise covariance of the estimate on its identified subspace, and the null space.
 
     The null space is that of the score covariance ``S``: the scores vanish along a direction
@@ -243,35 +243,24 @@ def noise_covariance(hessian, score_cov, n_samples: int, at_bound):
         ``Var(sum_t g_t)`` under the noise model (:func:`parametric.score_covariance`).
     n_samples : int
         ``N``.
-    at_bound : ndarray of bool, shape (p,)
-        Parameters at a bound (held there: zero rows and columns).
 
     Returns
     -------
     cov : ndarray, shape (p, p)
+        Every parameter free, a gain at its bound too (its local curvature, the data's pull).
     null : NullSpace
-        In the coordinates of all ``p`` parameters (bound ones do not load on it).
     """
-    p = hessian.shape[0]
-    free = ~np.asarray(at_bound, dtype=bool)
-    cov = np.zeros((p, p))
-    idx = np.ix_(free, free)
-    S = np.asarray(score_cov, dtype=float)[idx]
-    _, null_f, _ = pseudo_covariance(S, NULL_RTOL)
-    d = null_f.d
-    U = null_f.unit
+    S = np.asarray(score_cov, dtype=float)
+    _, null, _ = pseudo_covariance(S, NULL_RTOL)
+    d = null.d
+    U = null.unit
     P = np.eye(U.shape[0]) - U @ U.T
-    Hs = P @ (np.asarray(hessian, dtype=float)[idx] / np.outer(d, d)) @ P
+    Hs = P @ (np.asarray(hessian, dtype=float) / np.outer(d, d)) @ P
     lam, V = np.linalg.eigh(0.5 * (Hs + Hs.T))
     keep = np.abs(lam) > NULL_RTOL * np.abs(lam).max()
     Hp = (V[:, keep] / lam[keep]) @ V[:, keep].T
     c = Hp @ (S / np.outer(d, d)) @ Hp / float(n_samples) ** 2 / np.outer(d, d)
-    cov[idx] = 0.5 * (c + c.T)
-    unit = np.zeros((p, U.shape[1]))
-    unit[free] = U
-    d_all = np.ones(p)
-    d_all[free] = d
-    return cov, type(null_f)(unit, d_all)
+    return 0.5 * (c + c.T), null
 
 
 def quantity_intervals(point: FitPoint, specs, kind: str, level: float = LEVEL,
@@ -456,8 +445,7 @@ def fit_point(cost, theta, hessian, score_cov, held_details=None,
     # Every parameter free, a gain at its bound too (the all-free covariance, as the bias
     # correction's): a quantity of K_delta at 0 has an interval from the data's pull, not a
     # zero width.
-    cov, null = noise_covariance(hessian, score_cov, cost.n_samples,
-                                 np.zeros(len(free), dtype=bool))
+    cov, null = noise_covariance(hessian, score_cov, cost.n_samples)
     return FitPoint(free=free, theta=theta, values=values, cov=cov, null=null, held=held,
                     sensitivity=A, scales=np.asarray(cost.scales(theta), dtype=float),
                     hessian=np.asarray(hessian, dtype=float),

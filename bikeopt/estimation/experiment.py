@@ -15,6 +15,7 @@ folder); the :class:`DataProducts` travel with a batch's tasks: a worker reads o
 
 from __future__ import annotations
 
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -182,6 +183,15 @@ class Experiment:
 
     def __post_init__(self):
         where = f"{type(self).__name__}"
+        # A folder may be given as a path: kept as its string, as records store it.
+        for name in ("dataset", "fir"):
+            value = getattr(self, name)
+            if isinstance(value, os.PathLike):
+                object.__setattr__(self, name, os.fspath(value))
+            elif not (isinstance(value, str) or (name == "fir" and value is None)):
+                raise BikeoptInputError(name, value, "a dataset folder (a string or a path)"
+                                        + (", or default:lateral or default:steering"
+                                           if name == "dataset" else ", or None"), where)
         if self.subset not in SUBSETS:
             raise BikeoptInputError("subset", self.subset, f"one of {SUBSETS}", where)
         if self.condition not in CONDITIONS:

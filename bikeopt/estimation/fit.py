@@ -124,7 +124,7 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
     profile = settings.profile and (set(cost.free) - set(bounded) if bounded else True)
     methods = {"parametric": intervals.model_based(
         cost, theta, H, lower, upper, bound, meat=measured,
-        profile=settings.interval == "parametric" and profile)}
+        profile=settings.interval == "parametric" and profile, remnant=settings.remnant)}
     methods.update({"sandwich": intervals.sandwich(
                    cost, theta, H, lower, upper, bound, m, meat=measured,
                    profile=settings.interval == "sandwich" and profile),
@@ -157,15 +157,14 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
         chosen = undetermined_intervals(chosen, bounded, lower, upper, cost.free)
         methods[f"{chosen.method}-bounded"] = chosen
     quantities = reported_quantities(problem, cost, theta, H, methods["parametric"], chosen,
-                                     record)
+                                     record, fix)
     outputs = cost.outputs(theta)
     names = cost.loop.output_names
     vaf = {c: vaf_energy(cost.runs, outputs, names, c) for c in VAF_CHANNELS}
     # Where a bias correction applies, the model is checked at the corrected estimate: the
     # effort term's bias alone would leave the response to w in the residuals.
     at = theta if fix is None else np.asarray(fix.estimate, dtype=float)
-    diagnostics["model_checks"] = model_checks_record(
-        cost, theta, outputs if fix is None else cost.outputs(at), settings, meat)
+    diagnostics["model_checks"] = model_checks_record(cost, at, settings, meat)
     if fix is not None:
         diagnostics["model_checks"]["at"] = "bias-corrected estimate"
     diagnostics.update(hessian_condition=unc.hessian_condition, n_residuals=m,
@@ -183,11 +182,14 @@ def summarize(problem: IdentificationProblem, settings: FitSettings, cost: GrayB
         quantities=quantities, **base)
 
 
-def model_checks_record(cost, theta, outputs, settings: FitSettings, meat=None) -> dict:
+def model_checks_record(cost, theta, settings: FitSettings, meat=None) -> dict:
     """The residual tests of the fit (:mod:`bikeopt.estimation.modelchecks`), JSON-ready.
 
     The residuals of every fitted channel against the past perturbation (Ljung's
-    cross-correlation test with the residuals' own colour), and, where the fit has several
+    cross-correlation test with the residuals' own colour, the regressors projected off the
+    channel's sensitivities to the fitted parameters at ``theta``: a response to ``w`` that
+    a change of the parameters could give is the estimate's error, not the structure's),
+    and, where the fit has several
     runs, the VAF of each run at the estimate of the others (one warm-started IPOPT solve per
     held-out run). Output-error fits have no noise model: their residuals are the remnant
     coloured by the loop, so whiteness is not tested (recorded as such). A fit to
@@ -199,8 +201,7 @@ def model_checks_record(cost, theta, outputs, settings: FitSettings, meat=None) 
     ----------
     cost : GrayBoxCost
     theta : ndarray, shape (p,)
-    outputs : sequence of ndarray, shape (N, n_outputs)
-        The simulated outputs of every run at ``theta``.
+        The point checked: the estimate, or its bias-corrected value.
     settings : FitSettings
     meat : GrayBoxCost, optional
         The same runs' measured signals (a fit to non-parametric outputs).
@@ -217,9 +218,15 @@ def model_checks_record(cost, theta, outputs, settings: FitSettings, meat=None) 
     measured = (meat if meat is not None else cost).runs
     try:
         residuals = {c: [r.targets[c] - out[:, names.index(c)]
-                         for r, out in zip(measured, outputs, strict=True)]
+                         for r, out in zip(measured, cost.outputs(theta), strict=True)]
                      for c in channels}
-        checks = check_model(residuals, [r.w for r in cost.runs], cost.loop.dt)
+        # The outputs' sensitivities to the free parameters at the estimate: the check asks
+        # for a response to w that no change of the fitted parameters could give.
+        sens = cost.sensitivities(theta)
+        rows = {t.channel: k for k, t in enumerate(cost.terms)}
+        J = {c: [s[:, rows[c], :] for s in sens] for c in channels}
+        checks = check_model(residuals, [r.w for r in cost.runs], cost.loop.dt,
+                             sensitivities=J)
         held_out = held_out_vaf(cost, theta, settings) if len(cost.runs) > 1 else None
         checks = replace(checks, held_out_vaf=held_out)
     except (BikeoptInputError, ValueError, np.linalg.LinAlgError) as exc:
@@ -263,8 +270,12 @@ def held_out_vaf(cost, theta, settings: FitSettings) -> dict:
 
 
 def reported_quantities(problem, cost, theta, hessian, parametric, chosen,
-                        identifiability) -> dict:
+                        identifiability, fix=None) -> dict:
     """The quantities the data determine (:mod:`bikeopt.estimation.estimable`), JSON-ready.
+
+    Where a bias correction is applied they are at the corrected estimate, with the corrected
+    covariance (a gain the correction leaves without a variance keeps the estimate's), as the
+    gains' intervals are.
 
     Parameters
     ----------
@@ -278,6 +289,8 @@ def reported_quantities(problem, cost, theta, hessian, parametric, chosen,
         The reported intervals (their held ranges, if any).
     identifiability : dict
         The analysis at the estimate (its undetermined parameters).
+    fix : BiasCorrection, optional
+        An applied bias correction.
 
     Returns
     -------
@@ -287,8 +300,12 @@ def reported_quantities(problem, cost, theta, hessian, parametric, chosen,
     if parametric.score_cov is None:
         return {}
     try:
-        point = estimable.fit_point(cost, theta, hessian, parametric.score_cov,
-                                    chosen.details.get("held"), chosen.held_draws)
+        point = estimable.fit_point(cost, theta if fix is None else fix.estimate, hessian,
+                                    parametric.score_cov, chosen.details.get("held"),
+                                    chosen.held_draws)
+        if fix is not None:
+            cov = np.asarray(fix.cov, dtype=float)
+            point = replace(point, cov=np.where(np.isfinite(cov), cov, point.cov))
         found = estimable.fit_quantities(point, cost.units(), problem.quantities,
                                          identifiability.get("undetermined") or ())
     except (BikeoptInputError, np.linalg.LinAlgError) as exc:

@@ -206,13 +206,12 @@ def reoptimized(cost, theta, A, std_noise, lower, upper, options=None) -> dict:
     return out
 
 
-def draws_of(cost, theta, A, curves, seed: int = 0):
+def draws_of(cost, A, curves, seed: int = 0):
     """Draws of the held values and of the estimate's move over their ranges.
 
     Parameters
     ----------
     cost : StructuralCost
-    theta : ndarray, shape (p,)
     A : ndarray, shape (p, k)
     curves : dict
         :func:`reoptimized`'s result.
@@ -336,7 +335,7 @@ def with_held(out, cost, theta, lower, upper, at_bound, options=None, reoptimize
     noise_sd = np.array([out.std[g] for g in names], dtype=float)
     curves = (reoptimized(cost, theta, A, noise_sd, lower, upper, options) if reoptimize
               else {})
-    h, moves = draws_of(cost, theta, A, curves)
+    h, moves = draws_of(cost, A, curves)
     lo, hi, std = dict(out.lower), dict(out.upper), dict(out.std)
     for i, g in enumerate(names):
         if g in out.profiled or not np.isfinite(std[g]) or not np.all(np.isfinite(A[i])):

@@ -152,7 +152,7 @@ def _bounded(out: Intervals, cost, theta, hessian, lower, upper, at_bound, cov_f
 
 
 def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=None,
-                profile=True) -> Intervals:
+                profile=True, remnant: str = "white") -> Intervals:
     """The default intervals: the noise-model covariance (:mod:`bikeopt.estimation.parametric`).
 
     Parameters
@@ -171,16 +171,19 @@ def model_based(cost, theta, hessian, lower, upper, at_bound, level=LEVEL, meat=
     profile : bool or collection of str
         Profile the gains at or near a bound (all, none, or those named; the others' intervals
         are clipped at the bound).
+    remnant : {"white", "lowpass"}
+        The remnant's model (:mod:`bikeopt.estimation.parametric`).
 
     Returns
     -------
     Intervals
     """
     cov, cov_free, noise, score_cov = parametric.covariance(cost, theta, hessian, at_bound,
-                                                            meat)
+                                                            meat, remnant)
     out = _wald(list(cost.free), theta, cov, normal_critical_value(level), "parametric", level,
                 {"remnant_std": noise.remnant_std, "sensor_std": noise.sensor_std,
                  "input_std": noise.input_std,
+                 **({"remnant_corner": noise.remnant_corner} if noise.remnant_corner else {}),
                  "noise from": "measured residuals" if meat else "fit residuals"})
     out = replace(out, cov_free=cov_free, score_cov=score_cov)
     return _bounded(out, cost, theta, hessian, lower, upper, at_bound, cov_free, profile)

@@ -30,10 +30,28 @@ autocovariance ``R_e``, ``r`` has the exact covariance
 samples of different runs never enter). Under H0 (``e`` independent of past and present
 ``w``) ``S = r' P^+ r`` is chi-square with ``rank P`` degrees of freedom.
 
-``R_e`` is estimated from the residuals, pooled over runs, with three choices that Monte Carlo
-runs (two 60 s runs at 200 Hz, lateral pulses, residuals as in ``tests/test_model_checks.py``)
-showed to matter for closed-loop residuals, whose spectrum has a narrow peak over a floor of
-sensor noise:
+**At an estimate.** The residuals of a fitted model are ``e = e_0 - J dtheta`` to first
+order, ``e_0`` the noise, ``J`` the channel's output sensitivities to the free parameters and
+``dtheta`` the estimate's error, itself a function of the noise. ``J`` is a filtered ``w``, so
+``J dtheta`` correlates with ``w`` whatever the model. With one output, least squares leaves
+the residuals orthogonal to ``J`` and the test only loses power; with several outputs fitted
+jointly a channel's residuals are not orthogonal to its own ``J``: the other channels' noise
+moves ``dtheta`` and so this channel's response to ``w``. Where the parameters are poorly
+determined (the steering fits' stiffnesses, correlation -0.96) that made the test reject a
+correctly specified model in more than half of the fits. Given the sensitivities
+(``check_model(..., sensitivities=)``), the regressors are therefore projected off them,
+``phi~ = phi - J (J'J)^+ J' phi`` over all runs (``J`` centred per run as ``phi``), so that
+``phi~' e = phi~' e_0`` exactly to first order, and the residuals' autocovariance is taken
+from ``e - J (J'J)^+ J' e`` (``e_0`` but for a ``p``-dimensional projection; ``J dtheta``,
+slow and large where the parameters are poorly determined, would inflate it and make the
+test conservative): the test asks whether the residuals hold a response to ``w`` that no
+change of the fitted parameters could give, and is chi-square with ``rank P`` degrees of
+freedom at the estimate too (``tests/test_model_checks.py``).
+
+``R_e`` is estimated from the residuals, pooled over runs, with three choices that Monte
+Carlo runs (two 60 s runs at 200 Hz, lateral pulses, residuals as in
+``tests/test_model_checks.py``) showed to matter for closed-loop residuals, whose spectrum
+has a narrow peak over a floor of sensor noise:
 
 - the *unbiased* lag products (sum over pairs / number of pairs), not the biased ``1/N`` ones:
   the biased estimate carries a triangular window as long as the run, which spreads the
@@ -244,6 +262,7 @@ class _Regressors:
     lags: np.ndarray     # block centres [s]
     variance: np.ndarray  # 1/N sum phi_j^2, shape (M,)
     longest: int         # samples of the longest run
+    parameters: int = 0  # parameter directions projected out (_projected)
     spectra: dict = field(default_factory=dict, compare=False)  # (run, nfft) -> (re, im)
 
     def spectrum(self, i: int, nfft: int) -> tuple[np.ndarray, np.ndarray]:
@@ -289,6 +308,53 @@ def _regressors(w_runs, dt: float, max_lag: float, block: float) -> _Regressors:
     lags = (np.arange(m) * width + (width - 1) / 2.0) * dt
     return _Regressors(phis=tuple(phis), n=n, width=width, lags=lags, variance=variance,
                       longest=max(w.size for w in w_runs))
+
+
+def _projected(regs: _Regressors, sensitivities, residuals) -> tuple[_Regressors, list]:
+    """Regressors and residuals projected off the span of ``J`` over all runs.
+
+    Parameters
+    ----------
+    regs : _Regressors
+    sensitivities : sequence of ndarray, each shape (N_r, p)
+        The channel's output sensitivities per run.
+    residuals : list of ndarray, each shape (N_r,)
+
+    Returns
+    -------
+    _Regressors
+    list of ndarray
+        The residuals without their component in the span: ``e_0`` to first order, whose
+        autocovariance ``P`` needs (the estimate's ``J dtheta`` would inflate it).
+    """
+    if len(sensitivities) != len(regs.phis):
+        raise BikeoptInputError("sensitivities", f"{len(sensitivities)} runs",
+                                f"as many runs as w ({len(regs.phis)})")
+    J = []
+    for i, (s, phi) in enumerate(zip(sensitivities, regs.phis, strict=True)):
+        s = np.asarray(s, dtype=float)
+        if s.ndim != 2 or s.shape[0] != phi.shape[1] or not np.all(np.isfinite(s)):
+            raise BikeoptInputError(f"sensitivities[{i}]", f"shape {s.shape}",
+                                    f"finite values of shape ({phi.shape[1]}, p)")
+        J.append(s - s.mean(axis=0))
+    stacked = np.vstack(J)
+    scale = np.sqrt(np.sum(stacked**2, axis=0))
+    scale[scale == 0] = 1.0
+    # Orthonormal basis of span(J) (equilibrated columns, rank-revealing SVD): the null
+    # directions of a structural fit's sensitivities leave its rank below p.
+    u, sv, _ = np.linalg.svd(stacked / scale, full_matrices=False)
+    basis = u[:, sv > RANK_RTOL ** 0.5 * sv[0]] if sv.size and sv[0] > 0 else u[:, :0]
+    starts = np.cumsum([0] + [j.shape[0] for j in J])
+    blocks = list(zip(starts[:-1], starts[1:], strict=True))
+    coef = sum(phi @ basis[a:b] for phi, (a, b) in zip(regs.phis, blocks, strict=True))
+    phis = tuple(phi - coef @ basis[a:b].T for phi, (a, b) in zip(regs.phis, blocks,
+                                                                   strict=True))
+    variance = sum(np.einsum("jt,jt->j", p, p) for p in phis) / regs.n
+    along = sum(basis[a:b].T @ e for e, (a, b) in zip(residuals, blocks, strict=True))
+    rest = [e - basis[a:b] @ along for e, (a, b) in zip(residuals, blocks, strict=True)]
+    return (_Regressors(phis=phis, n=regs.n, width=regs.width, lags=regs.lags,
+                        variance=variance, longest=regs.longest, parameters=basis.shape[1]),
+            rest)
 
 
 def _covariance(regs: _Regressors, kernel_values: np.ndarray) -> np.ndarray:
@@ -355,6 +421,9 @@ class CrossCorrelationTest:
         Sample interval [s].
     n_samples : int
         Samples over all runs.
+    parameters : int
+        Directions of the fitted parameters' sensitivities the regressors were projected off
+        (0: none given; module docstring, "At an estimate").
     rejected : bool
         ``p_value < level``.
     """
@@ -369,6 +438,7 @@ class CrossCorrelationTest:
     residual_lags: int
     dt: float
     n_samples: int
+    parameters: int = 0
 
     @property
     def rejected(self) -> bool:
@@ -381,7 +451,7 @@ class CrossCorrelationTest:
                 "statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
                 "level": self.level, "rejected": self.rejected,
                 "residual_lags": self.residual_lags, "dt": self.dt,
-                "n_samples": self.n_samples}
+                "n_samples": self.n_samples, "parameters": self.parameters}
 
     @classmethod
     def from_dict(cls, data: Mapping) -> CrossCorrelationTest:
@@ -400,7 +470,8 @@ class CrossCorrelationTest:
                    band=_floats(data["band"]), statistic=float(data["statistic"]),
                    dof=int(data["dof"]), p_value=float(data["p_value"]),
                    level=float(data["level"]), residual_lags=int(data["residual_lags"]),
-                   dt=float(data["dt"]), n_samples=int(data["n_samples"]))
+                   dt=float(data["dt"]), n_samples=int(data["n_samples"]),
+                   parameters=int(data.get("parameters", 0)))
 
 
 def _cross_correlation(runs, regs: _Regressors, dt: float, level: float,
@@ -434,7 +505,8 @@ def _cross_correlation(runs, regs: _Regressors, dt: float, level: float,
         zeros = (0.0,) * m
         return CrossCorrelationTest(lags=_floats(regs.lags), rho=zeros, band=zeros,
                                     statistic=0.0, dof=0, p_value=1.0, level=level,
-                                    residual_lags=lag, dt=dt, n_samples=n)
+                                    residual_lags=lag, dt=dt, n_samples=n,
+                                    parameters=regs.parameters)
     r = sum(phi @ e for phi, e in zip(regs.phis, runs, strict=True)) / n
     # Unbiased lag products under a Parzen window (lag 0 is the biased variance, the same).
     h = sums / pairs * kernel("parzen", np.arange(lag + 1) / (lag + 1))
@@ -444,7 +516,7 @@ def _cross_correlation(runs, regs: _Regressors, dt: float, level: float,
         lags=_floats(regs.lags), rho=_floats(r / scale),
         band=_floats(z * np.sqrt(np.maximum(np.diag(p), 0.0)) / scale),
         statistic=s, dof=dof, p_value=float(chi2.sf(s, dof)) if dof else 1.0, level=level,
-        residual_lags=lag, dt=dt, n_samples=n)
+        residual_lags=lag, dt=dt, n_samples=n, parameters=regs.parameters)
 
 
 def cross_correlation_test(residuals, w, dt: float, *, max_lag: float = 3.0,
@@ -746,7 +818,8 @@ class ModelChecks:
 
 def check_model(runs_residuals: Mapping, w, dt: float, *, level: float = 0.05,
                 max_lag: float = 3.0, block: float = 0.1, whiteness: bool = False,
-                held_out_vaf: Mapping | None = None) -> ModelChecks:
+                held_out_vaf: Mapping | None = None,
+                sensitivities: Mapping | None = None) -> ModelChecks:
     """Cross-correlation test of every channel's residuals, and the verdict.
 
     Each channel is tested at ``level`` (its figure band is the pointwise ``1 - level``
@@ -769,6 +842,11 @@ def check_model(runs_residuals: Mapping, w, dt: float, *, level: float = 0.05,
         model).
     held_out_vaf : mapping of str to float or None, optional
         Channel -> VAF on held-out runs [%], carried into the result.
+    sensitivities : mapping of str to sequence of array_like, optional
+        Channel -> per run its output sensitivities to the fitted parameters at the estimate,
+        each shape (N_r, p) [channel unit per parameter unit]: the regressors are projected
+        off them (module docstring, "At an estimate"). Without them the test is that of
+        residuals of a known model.
 
     Returns
     -------
@@ -782,7 +860,13 @@ def check_model(runs_residuals: Mapping, w, dt: float, *, level: float = 0.05,
     tests, white = {}, {}
     for channel, residuals in runs_residuals.items():
         runs = _as_runs(residuals, f"residuals of {channel}")
-        tests[channel] = _cross_correlation(runs, regs, dt, level, max_lag, None)
+        own, tested = regs, runs
+        if sensitivities is not None:
+            if channel not in sensitivities:
+                raise BikeoptInputError("sensitivities", sorted(sensitivities),
+                                        f"an entry for every tested channel ({channel})")
+            own, tested = _projected(regs, sensitivities[channel], runs)
+        tests[channel] = _cross_correlation(tested, own, dt, level, max_lag, None)
         if whiteness:
             white[channel] = whiteness_test(runs, dt, level=level)
     return ModelChecks(cross_correlation=tests, whiteness=white if whiteness else None,

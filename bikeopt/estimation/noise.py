@@ -40,7 +40,8 @@ class NoiseModel:
     Attributes
     ----------
     remnant_std : float
-        White remnant on the neural command per 5 ms step [N m].
+        Remnant on the neural command per 5 ms step [N m]: white, or the stationary standard
+        deviation of a first-order low-pass process (:attr:`remnant_corner`).
     sensor_std : dict
         Channel -> white sensor noise at :attr:`sample_rate` [channel units].
     sample_rate : float
@@ -49,17 +50,26 @@ class NoiseModel:
         White noise of the recorded perturbation ``w`` at :attr:`sample_rate` [N or N m]: the
         model is driven by the record, so this noise passes through the loop (errors in
         variables).
+    remnant_corner : float
+        Corner of the remnant's first-order low-pass [Hz]; 0 for a white remnant
+        (:mod:`bikeopt.estimation.parametric`, ``remnant="lowpass"``).
     """
 
     remnant_std: float
     sensor_std: dict
     sample_rate: float
     input_std: float = 0.0
+    remnant_corner: float = 0.0
 
     def to_dict(self) -> dict:
         """JSON-ready fields."""
-        return {"remnant_std": self.remnant_std, "sensor_std": dict(self.sensor_std),
+        data = {"remnant_std": self.remnant_std, "sensor_std": dict(self.sensor_std),
                 "sample_rate": self.sample_rate, "input_std": self.input_std}
+        # A white remnant's record is as before the corner existed, so the specification
+        # digests of stored bootstraps (bikeopt.batch.bootstrap) stay valid.
+        if self.remnant_corner:
+            data["remnant_corner"] = self.remnant_corner
+        return data
 
 
 def input_noise_std(w) -> float:

@@ -26,9 +26,25 @@ noise levels come from the data at the estimate:
 - ``sigma_u^2``: the perturbation's own, robust to its pulses
   (:func:`bikeopt.estimation.noise.input_noise_std`);
 - ``sigma_r^2``: the residuals' remaining variance below 20 Hz (less the sensor noise's and the
-  response to ``sigma_u`` there) over the variance of the channels' response to a unit white
+  response to ``sigma_u`` there) over the variance of the channels' response to a unit
   remnant there (all exactly, from the low-pass and the fitted loop's impulse responses),
   pooled over the fitted channels and runs as a ratio of sums.
+
+The remnant's colour (``remnant="lowpass"``, :data:`REMNANTS`). Real remnants are not white:
+their spectra fall off above about 1 Hz (the thesis's "remnant" is what the rider adds that
+is not a linear response to the perturbation; McRuer-school models shape it by a first-order
+low-pass, e.g. Levison, Baron and Kleinman 1969, IEEE Trans. Man-Machine Systems 10(4)). With a
+white remnant model the noise covariance of such data is too small (docs/realistic.md). The
+``lowpass`` model takes the remnant as the stationary first-order process ``rho_k = alpha
+rho_(k-1) + sqrt(1 - alpha^2) sigma_r e_k``, ``alpha = exp(-2 pi f_r dt)``, so ``Cov(rho)_ij =
+sigma_r^2 alpha^|i-j|`` and its term of the score covariance is ``sigma_r^2 M' T M`` with ``T``
+that Toeplitz matrix, applied as two first-order recursions (forward and backward, less the
+diagonal counted twice; :func:`ar1_product`). The corner ``f_r`` is fitted to the residuals'
+spectra below 20 Hz by the Whittle likelihood (:func:`remnant_corner`): per channel the Welch
+spectrum against ``sigma_r^2 |H_c(f)|^2 A(f) + sigma_c^2 + sigma_u^2 |H_uc(f)|^2``, ``H_c`` the
+loop's remnant-to-output response, ``A`` the process's unit spectrum and the other two the
+sensor noise's and the perturbation noise's; ``sigma_r`` then comes from the variance as above
+with the coloured response, so ``white`` is ``alpha = 0`` exactly.
 
 This is exact when the data come from the model (the coverage benchmark); a HAC sandwich
 (:mod:`bikeopt.estimation.robust`) needs no noise model but, on these residuals (white sensor
@@ -43,6 +59,17 @@ from scipy import signal
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.noise import NoiseModel, input_noise_std
 from bikeopt.estimation.uncertainty import inverse
+
+REMNANTS = ("white", "lowpass")
+"""Remnant models of the noise covariance (module docstring)."""
+
+CORNER_RANGE = (0.05, 40.0)
+"""Range [Hz] of the fitted remnant corner: below it the 60 s runs' spectra do not resolve it,
+above it the remnant is white to the loop (its response lives below 5 Hz)."""
+
+WELCH_SEGMENT = 2048
+"""Welch segment [samples] of the corner's fit: 0.1 Hz resolution at 200 Hz, about ten
+segments per 60 s run."""
 
 BAND = (0.3, 0.7)
 """Band of the sensor-noise level, as fractions of the Nyquist frequency."""
@@ -59,7 +86,7 @@ def _sensor_level(r: np.ndarray, rate: float) -> float:
     return float(np.mean(psd[band]) * rate / 2.0)
 
 
-def estimate(cost, theta, meat=None) -> NoiseModel:
+def estimate(cost, theta, meat=None, remnant: str = "white") -> NoiseModel:
     """Noise levels of the targets at the estimate (module docstring).
 
     Parameters
@@ -70,11 +97,15 @@ def estimate(cost, theta, meat=None) -> NoiseModel:
         The estimate.
     meat : GrayBoxCost, optional
         The same runs' measured signals, whose residuals are used when given.
+    remnant : {"white", "lowpass"}
+        The remnant's model: white, or a first-order low-pass whose corner is fitted.
 
     Returns
     -------
     NoiseModel
     """
+    if remnant not in REMNANTS:
+        raise BikeoptInputError("remnant", remnant, f"one of {REMNANTS}", "noise model")
     source = meat or cost
     loop = cost.loop_at(theta)
     rate = 1.0 / loop.dt
@@ -87,18 +118,27 @@ def estimate(cost, theta, meat=None) -> NoiseModel:
     # whatever filter made the record (a resampler's transition band lowers the noise's total
     # variance, not its low-frequency level); every part's low-passed variance is exact.
     taps = signal.firwin(101, LOW_PASS, fs=rate)
-    h_remnant, h_input = (signal.lfilter(taps, 1.0, h, axis=0)
-                          for h in impulse_responses(loop, K, n_max))
+    raw_remnant, raw_input = impulse_responses(loop, K, n_max)
+    residuals = [{c: run.targets[c] - out[:, names.index(c)] for c in channels}
+                 for run, out in zip(source.runs, cost.outputs(theta), strict=True)]
+    levels = {c: [_sensor_level(r[c], rate) for r in residuals] for c in channels}
+    corner = 0.0
+    if remnant == "lowpass":
+        corner = remnant_corner(residuals, levels, raw_remnant, raw_input, names, sigma_u,
+                                rate)
+    alpha = pole(corner, rate)
+    # The remnant's response through its own colour: unit stationary variance per step.
+    coloured = (raw_remnant if alpha == 0.0 else
+                signal.lfilter([np.sqrt(1.0 - alpha**2)], [1.0, -alpha], raw_remnant, axis=0))
+    h_remnant, h_input = (signal.lfilter(taps, 1.0, h, axis=0) for h in (coloured, raw_input))
     keep = taps.size  # the filter's start-up is left out of the residual's variance
-    levels = {c: [] for c in channels}
     rest, response = 0.0, 0.0
-    for run, out in zip(source.runs, cost.outputs(theta), strict=True):
+    for k, (run, res) in enumerate(zip(source.runs, residuals, strict=True)):
         n = run.w.size
         for c in channels:
             i = names.index(c)
-            r = run.targets[c] - out[:, i]
-            s2 = _sensor_level(r, rate)
-            levels[c].append(s2)
+            r = res[c]
+            s2 = levels[c][k]
             low = signal.lfilter(taps, 1.0, r)[keep:]
             from_input = sigma_u**2 * float(np.sum(h_input[:n, i] ** 2))
             rest += n * max(float(np.var(low)) - s2 * float(np.sum(taps**2)) - from_input, 0.0)
@@ -110,7 +150,84 @@ def estimate(cost, theta, meat=None) -> NoiseModel:
     # (heading under sensor noise) weighs little.
     return NoiseModel(remnant_std=float(np.sqrt(rest / response)), sample_rate=rate,
                       input_std=sigma_u,
-                      sensor_std={c: float(np.sqrt(np.mean(v))) for c, v in levels.items()})
+                      sensor_std={c: float(np.sqrt(np.mean(v))) for c, v in levels.items()},
+                      remnant_corner=corner)
+
+
+def pole(corner: float, rate: float) -> float:
+    """``alpha = exp(-2 pi f_r / rate)`` of a first-order remnant, 0 for a white one.
+
+    Parameters
+    ----------
+    corner : float
+        ``f_r`` [Hz]; 0 for white.
+    rate : float
+        Sample rate [Hz].
+
+    Returns
+    -------
+    float
+    """
+    return float(np.exp(-2.0 * np.pi * corner / rate)) if corner > 0 else 0.0
+
+
+def remnant_corner(residuals, levels, h_remnant, h_input, names, sigma_u: float,
+                   rate: float) -> float:
+    """The first-order remnant's corner that best explains the residuals' spectra (Whittle).
+
+    Parameters
+    ----------
+    residuals : list of dict
+        Per run, channel -> residual at the estimate, shape (N,).
+    levels : dict
+        Channel -> per run the sensor noise's variance (white, at ``rate``).
+    h_remnant, h_input : ndarray, shape (n, n_outputs)
+        The loop's responses to a unit white remnant and a unit perturbation impulse.
+    names : sequence of str
+        The loop's output names (columns of the responses).
+    sigma_u : float
+        The perturbation record's white noise.
+    rate : float
+        Sample rate [Hz].
+
+    Returns
+    -------
+    float
+        ``f_r`` [Hz] within :data:`CORNER_RANGE`.
+    """
+    from scipy import optimize
+
+    terms = []
+    for k, res in enumerate(residuals):
+        for c, r in res.items():
+            nper = min(WELCH_SEGMENT, r.size)
+            f, psd = signal.welch(r, fs=rate, nperseg=nper)
+            band = (f > 0) & (f <= LOW_PASS)
+            i = list(names).index(c)
+            # Responses at the Welch frequencies: their DFT on a grid of which these are bins.
+            m = int(np.ceil(h_remnant.shape[0] / nper))
+            H = np.abs(np.fft.rfft(h_remnant[:, i], m * nper)[::m][: f.size]) ** 2
+            Hu = np.abs(np.fft.rfft(h_input[:, i], m * nper)[::m][: f.size]) ** 2
+            floor = 2.0 / rate * (levels[c][k] + sigma_u**2 * Hu)
+            terms.append((psd[band], 2.0 / rate * H[band], floor[band],
+                          np.exp(-2j * np.pi * f[band] / rate)))
+
+    def whittle(x):
+        log_var, log_corner = x
+        a = pole(float(np.exp(log_corner)), rate)
+        total = 0.0
+        for obs, H, floor, z in terms:
+            model = np.exp(log_var) * H * (1.0 - a**2) / np.abs(1.0 - a * z) ** 2 + floor
+            total += float(np.sum(np.log(model) + obs / model))
+        return total
+
+    lo, hi = np.log(CORNER_RANGE)
+    guess = [np.log(np.mean([np.mean(o / np.maximum(H, 1e-300)) for o, H, _, _ in terms])),
+             np.log(1.0)]
+    best = min((optimize.minimize(whittle, [guess[0], c0], method="Nelder-Mead",
+                                  options={"xatol": 1e-4, "fatol": 1e-9, "maxiter": 2000})
+                for c0 in (np.log(0.3), np.log(3.0), np.log(20.0))), key=lambda r: r.fun)
+    return float(np.exp(np.clip(best.x[1], lo, hi)))
 
 
 def impulse_responses(loop, K, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -132,6 +249,30 @@ def impulse_responses(loop, K, n: int) -> tuple[np.ndarray, np.ndarray]:
     e0 = np.zeros(n)
     e0[0] = 1.0
     return loop.run(loop.inputs(np.zeros(n), e0), K), loop.run(loop.inputs(e0), K)
+
+
+def ar1_product(M: np.ndarray, alpha: float) -> np.ndarray:
+    """``T M`` for ``T_ij = alpha^|i-j|`` (a stationary first-order process's correlation).
+
+    ``T = L + L' - I`` with ``L`` the lower-triangular ``alpha^(i-j)``: one forward and one
+    backward first-order recursion.
+
+    Parameters
+    ----------
+    M : ndarray, shape (N, p)
+    alpha : float
+        In [0, 1).
+
+    Returns
+    -------
+    ndarray, shape (N, p)
+    """
+    if alpha == 0.0:
+        return M
+    a = [1.0, -alpha]
+    forward = signal.lfilter([1.0], a, M, axis=0)
+    backward = signal.lfilter([1.0], a, M[::-1], axis=0)[::-1]
+    return forward + backward - M
 
 
 def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
@@ -173,7 +314,12 @@ def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
             M[:, j] = loop.injection_gradient(og, K)[:, 0]
             if impulse is not None:
                 Uw[:, j] = _transpose_response(og, impulse)
-        total += noise.remnant_std**2 * M.T @ M
+        alpha = pole(noise.remnant_corner, 1.0 / loop.dt)
+        if alpha == 0.0:
+            total += noise.remnant_std**2 * M.T @ M
+        else:
+            TM = ar1_product(M, alpha)
+            total += noise.remnant_std**2 * 0.5 * (M.T @ TM + TM.T @ M)
         if impulse is not None:
             total += noise.input_std**2 * Uw.T @ Uw
     return total
@@ -194,7 +340,7 @@ def _transpose_response(og: np.ndarray, impulse: np.ndarray) -> np.ndarray:
     return total[:n][::-1]
 
 
-def covariance(cost, theta, hessian, at_bound=None, meat=None):
+def covariance(cost, theta, hessian, at_bound=None, meat=None, remnant: str = "white"):
     """The estimate's covariance under the noise model, with and without the bound gains.
 
     Parameters
@@ -207,6 +353,8 @@ def covariance(cost, theta, hessian, at_bound=None, meat=None):
         Gains at a bound: left out of ``cov`` (NaN rows and columns).
     meat : GrayBoxCost, optional
         Measured signals of the same runs, for the noise levels.
+    remnant : {"white", "lowpass"}
+        The remnant's model (module docstring).
 
     Returns
     -------
@@ -219,7 +367,7 @@ def covariance(cost, theta, hessian, at_bound=None, meat=None):
         ``Var(sum_t g_t)`` (:func:`score_covariance`), for functions of the parameters on an
         identified subspace (:mod:`bikeopt.estimation.estimable`).
     """
-    noise = estimate(cost, theta, meat)
+    noise = estimate(cost, theta, meat, remnant)
     S = score_covariance(cost, theta, noise)
     p = S.shape[0]
     free = np.ones(p, bool) if at_bound is None else ~np.asarray(at_bound, dtype=bool)

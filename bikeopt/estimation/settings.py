@@ -53,6 +53,11 @@ class FitSettings:
         With delays or neuromuscular parameters free: IPOPT starts of the whole parameter
         vector from the best gains-only fit, the first at the structure's nominal values, the
         others space-filling in its start box (docs/structure.md).
+    remnant : {"white", "lowpass"}
+        The remnant's model in the noise-model covariance (``parametric`` intervals and the
+        quantities the data determine): white (the synthetic generator's default), or a
+        first-order low-pass whose corner is fitted to the residuals' spectra
+        (:mod:`bikeopt.estimation.parametric`; docs/realistic.md).
     """
 
     starts: int = 16
@@ -65,6 +70,7 @@ class FitSettings:
     profile: bool = True
     correct: str = "auto"
     structure_starts: int = 4
+    remnant: str = "white"
 
     def __post_init__(self):
         where = "fit settings"
@@ -79,7 +85,8 @@ class FitSettings:
         for name, value, allowed in (("interval", self.interval,
                                       ("parametric", "sandwich", "white", "thesis")),
                                      ("scores", self.scores, ("auto", "fit", "measured")),
-                                     ("correct", self.correct, ("auto", "on", "off"))):
+                                     ("correct", self.correct, ("auto", "on", "off")),
+                                     ("remnant", self.remnant, ("white", "lowpass"))):
             if value not in allowed:
                 raise BikeoptInputError(name, value, f"one of {allowed}", where)
         if not isinstance(self.profile, bool):
