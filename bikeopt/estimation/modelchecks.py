@@ -163,6 +163,21 @@ def _floats(x) -> tuple[float, ...]:
     return tuple(float(v) for v in np.asarray(x, dtype=float).ravel())
 
 
+def _test_record(test) -> dict:
+    """The fields every residual test records (correlations per lag, statistic, verdict)."""
+    return {"lags": list(test.lags), "rho": list(test.rho), "band": list(test.band),
+            "statistic": test.statistic, "dof": test.dof, "p_value": test.p_value,
+            "level": test.level, "rejected": test.rejected, "n_samples": test.n_samples}
+
+
+def _test_fields(data: Mapping) -> dict:
+    """The inverse of :func:`_test_record` as constructor keywords (``rejected`` derived)."""
+    return {"lags": _floats(data["lags"]), "rho": _floats(data["rho"]),
+            "band": _floats(data["band"]), "statistic": float(data["statistic"]),
+            "dof": int(data["dof"]), "p_value": float(data["p_value"]),
+            "level": float(data["level"]), "n_samples": int(data["n_samples"])}
+
+
 def _lag_products(runs, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
     """Sums of lag products over runs and their numbers of pairs, lags 0..max_lag."""
     sums = np.zeros(max_lag + 1)
@@ -447,11 +462,8 @@ class CrossCorrelationTest:
 
     def to_dict(self) -> dict:
         """JSON-ready: lists, floats, ints and a bool (``rejected``)."""
-        return {"lags": list(self.lags), "rho": list(self.rho), "band": list(self.band),
-                "statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
-                "level": self.level, "rejected": self.rejected,
-                "residual_lags": self.residual_lags, "dt": self.dt,
-                "n_samples": self.n_samples, "parameters": self.parameters}
+        return {**_test_record(self), "residual_lags": self.residual_lags, "dt": self.dt,
+                "parameters": self.parameters}
 
     @classmethod
     def from_dict(cls, data: Mapping) -> CrossCorrelationTest:
@@ -466,12 +478,8 @@ class CrossCorrelationTest:
         -------
         CrossCorrelationTest
         """
-        return cls(lags=_floats(data["lags"]), rho=_floats(data["rho"]),
-                   band=_floats(data["band"]), statistic=float(data["statistic"]),
-                   dof=int(data["dof"]), p_value=float(data["p_value"]),
-                   level=float(data["level"]), residual_lags=int(data["residual_lags"]),
-                   dt=float(data["dt"]), n_samples=int(data["n_samples"]),
-                   parameters=int(data.get("parameters", 0)))
+        return cls(**_test_fields(data), residual_lags=int(data["residual_lags"]),
+                   dt=float(data["dt"]), parameters=int(data.get("parameters", 0)))
 
 
 def _cross_correlation(runs, regs: _Regressors, dt: float, level: float,
@@ -608,9 +616,7 @@ class WhitenessTest:
 
     def to_dict(self) -> dict:
         """JSON-ready: lists, floats, ints and a bool (``rejected``)."""
-        return {"lags": list(self.lags), "rho": list(self.rho), "band": list(self.band),
-                "statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
-                "level": self.level, "rejected": self.rejected, "n_samples": self.n_samples}
+        return _test_record(self)
 
     @classmethod
     def from_dict(cls, data: Mapping) -> WhitenessTest:
@@ -625,10 +631,7 @@ class WhitenessTest:
         -------
         WhitenessTest
         """
-        return cls(lags=_floats(data["lags"]), rho=_floats(data["rho"]),
-                   band=_floats(data["band"]), statistic=float(data["statistic"]),
-                   dof=int(data["dof"]), p_value=float(data["p_value"]),
-                   level=float(data["level"]), n_samples=int(data["n_samples"]))
+        return cls(**_test_fields(data))
 
 
 def whiteness_test(residuals, dt: float, *, max_lag: float | None = None,

@@ -30,11 +30,13 @@ noise levels come from the data at the estimate:
   remnant there (all exactly, from the low-pass and the fitted loop's impulse responses),
   pooled over the fitted channels and runs as a ratio of sums.
 
-The remnant's colour (``remnant="lowpass"``, :data:`REMNANTS`). Real remnants are not white:
-their spectra fall off above about 1 Hz (the thesis's "remnant" is what the rider adds that
-is not a linear response to the perturbation; McRuer-school models shape it by a first-order
-low-pass, e.g. Levison, Baron and Kleinman 1969, IEEE Trans. Man-Machine Systems 10(4)). With a
-white remnant model the noise covariance of such data is too small (docs/realistic.md). The
+The remnant's colour (``remnant="lowpass"``, :data:`REMNANTS`). The remnant is what the rider
+adds that is not a linear response to the perturbation. Where it enters upstream of the
+rider's own dynamics it reaches the command coloured: Levison, Baron and Kleinman (1969, "A
+model for human controller remnant", IEEE Trans. Man-Machine Systems 10(4) 101-108) model it
+as white observation noise, which the operator's lag and neuromuscular dynamics then filter.
+A first-order low-pass on the command is the simplest such colour; with a white remnant model
+the noise covariance of such data is too small (docs/realistic.md). The
 ``lowpass`` model takes the remnant as the stationary first-order process ``rho_k = alpha
 rho_(k-1) + sqrt(1 - alpha^2) sigma_r e_k``, ``alpha = exp(-2 pi f_r dt)``, so ``Cov(rho)_ij =
 sigma_r^2 alpha^|i-j|`` and its term of the score covariance is ``sigma_r^2 M' T M`` with ``T``
