@@ -16,8 +16,9 @@ the measured signals (estimator ``oe-measured``):
 ``ranges``
     ``problems/vdrop_own_riders.py``: the same free delays, ``zeta`` free, ``omega_c`` held
     within 1.7-2.7 Hz and the proprioceptive and Golgi delays within 20-40 ms, the ranges
-    carried into every interval by re-optimising over them, and its noise model: a low-pass
-    remnant whose corner is fitted (the other two take the remnant as white).
+    carried into every interval by re-optimising over them, its noise model (a low-pass
+    remnant whose corner is fitted; the other two take the remnant as white) and its residuals
+    prewhitened per channel (``FitSettings(prewhiten=8)``; the other two are output error).
 
 and, for the model checks' false-alarm rate, the fixed fit of a correctly specified rider
 (``default`` difficulty: the thesis's structure, white remnant; the same seed). For every
@@ -87,7 +88,8 @@ def _summary(result) -> dict:
                                 if "held_check" in u.get("details", {})), None),
             "noise": {k: (result.uncertainty.get("parametric") or {}).get("details", {}).get(k)
                       for k in ("remnant_std", "remnant_corner")},
-            "seconds": result.diagnostics.get("wall_seconds")}
+            "seconds": result.diagnostics.get("wall_seconds"),
+            "prewhitened": (result.diagnostics.get("prewhitening") or {}).get("applied")}
 
 
 def _dataset(speed, seed, difficulty, tmp):
@@ -113,9 +115,11 @@ def realization(case: str, seed: int, starts: int) -> list:
         fixed = determinable.with_changes(rider=replace(determinable.rider, structure=(),
                                                         held=()))
         ranges = vdrop_own_riders.problem(speed=speed, dataset=folder)
-        # The problems' own noise models: the thesis's white remnant for the first two, the
-        # fitted low-pass of problems/vdrop_own_riders.py for the third.
-        own = settings.with_changes(remnant=vdrop_own_riders.SETTINGS.remnant)
+        # The problems' own settings: the thesis's white remnant and output error for the
+        # first two, the fitted low-pass and prewhitening of problems/vdrop_own_riders.py for
+        # the third.
+        own = settings.with_changes(remnant=vdrop_own_riders.SETTINGS.remnant,
+                                    prewhiten=vdrop_own_riders.SETTINGS.prewhiten)
         for name, problem, how in (("fixed", fixed, settings),
                                    ("determinable", determinable, settings),
                                    ("ranges", ranges, own)):

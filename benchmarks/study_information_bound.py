@@ -46,31 +46,43 @@ NORMALIZED = ("K_phidot", "K_phi", "K_psi")
 """Gains whose ``K_i / (1 + K_Tdelta)`` the issue's width target names."""
 
 
-def bound(cost, theta, remnant: str) -> np.ndarray:
-    """``F^-1`` of the free parameters under the fit's noise model (module docstring)."""
+def cross_spectra(cost, theta, remnant: str) -> list:
+    """Per run ``(D, S)``: the sensitivities' DFT (n, channels, p) and the residuals'
+    cross-spectral matrices (n, channels, channels) under the fit's noise model."""
     noise = parametric.estimate(cost, theta, remnant=remnant)
     loop = cost.loop_at(theta)
     names = loop.output_names
     channels = [t.channel for t in cost.terms if t.kind == "fit" and t.weight > 0]
     cols = [names.index(c) for c in channels]
     rows = [k for k, t in enumerate(cost.terms) if t.kind == "fit" and t.weight > 0]
-    p = len(cost.free)
-    info = np.zeros((p, p))
     alpha = parametric.pole(noise.remnant_corner, 1.0 / loop.dt)
+    sensor = np.diag([noise.sensor_std[c] ** 2 for c in channels])
+    parts = []
     for run, sens in zip(cost.runs, cost.sensitivities(theta), strict=True):
         n = run.w.size
         g, u = parametric.impulse_responses(loop, cost.full_gains(theta), n)
         G = np.fft.fft(g[:, cols], axis=0)
         U = np.fft.fft(u[:, cols], axis=0)
-        D = np.fft.fft(sens[:, rows, :], axis=0)  # (n, channels, p)
         z = np.exp(-2j * np.pi * np.arange(n) / n)
         A = (1.0 - alpha**2) / np.abs(1.0 - alpha * z) ** 2
-        sensor = np.diag([noise.sensor_std[c] ** 2 for c in channels])
-        for k in range(n):
-            S = (noise.remnant_std**2 * A[k] * np.outer(G[k], G[k].conj())
-                 + noise.input_std**2 * np.outer(U[k], U[k].conj()) + sensor)
-            info += np.real(D[k].conj().T @ np.linalg.solve(S, D[k])) / n
-    return np.linalg.inv(info)
+        S = (noise.remnant_std**2 * A[:, None, None] * G[:, :, None] * G[:, None, :].conj()
+             + noise.input_std**2 * U[:, :, None] * U[:, None, :].conj() + sensor[None])
+        parts.append((np.fft.fft(sens[:, rows, :], axis=0), S))
+    return parts
+
+
+def information(parts) -> np.ndarray:
+    """``F = 1/N sum_k Re(D_k^H S_k^-1 D_k)`` over the runs of :func:`cross_spectra`."""
+    info = 0.0
+    for D, S in parts:
+        info = info + np.real(np.einsum("kcp,kcq->pq", D.conj(), np.linalg.solve(S, D))
+                              ) / D.shape[0]
+    return info
+
+
+def bound(cost, theta, remnant: str) -> np.ndarray:
+    """``F^-1`` of the free parameters under the fit's noise model (module docstring)."""
+    return np.linalg.inv(information(cross_spectra(cost, theta, remnant)))
 
 
 def main() -> int:

@@ -35,7 +35,15 @@ Data
     difficulty="realistic"), folder)``, :mod:`bikeopt.data.synthetic`).
 Objective
     Output error on ``phi``, ``delta``, ``psi`` (scale 0.4) and ``T_delta`` (scale 10), the
-    scales of eq. 3.12: the torque carries the neuromuscular filter's signature.
+    scales of eq. 3.12: the torque carries the neuromuscular filter's signature. Then each
+    channel's residual is prewhitened (``FitSettings(prewhiten=8)``,
+    :mod:`bikeopt.estimation.prewhiten`): an AR(8) filter fitted to the output-error residual
+    of that channel divides out its colour and its level, and the fit is repeated from the
+    output-error estimate with ``V_N = 1/N sum_c (A_c r_c)' (A_c r_c)``. A rider's residuals
+    are the remnant low-passed by the loop; weighting them alike over frequency, as eq. 3.12
+    does, lets their slow part decide the estimate. On the realistic riders it narrows the
+    intervals of the normalized gains by a fifth to two fifths at the same coverage
+    (docs/realistic.md).
 Noise model
     The intervals' remnant is a first-order low-pass whose corner is fitted to the residuals'
     spectra (``FitSettings(remnant="lowpass")``, :mod:`bikeopt.estimation.parametric`): a
@@ -60,7 +68,7 @@ from bikeopt.model.riders import vdrop
 from bikeopt.thesis.conditions import lateral_problem
 
 GRID = {"speed": [2.8, 3.6, 4.7, 5.7]}
-SETTINGS = FitSettings(starts=16, seed=0, structure_starts=4, remnant="lowpass")
+SETTINGS = FitSettings(starts=16, seed=0, structure_starts=4, remnant="lowpass", prewhiten=8)
 
 RANGES = {"proprioceptive": (0.020, 0.040), "golgi": (0.020, 0.040),
           "omega_c": (2 * math.pi * 1.7, 2 * math.pi * 2.7)}

@@ -222,7 +222,9 @@ def held_lines(problem) -> list[str]:
 
 
 def noise_lines(result) -> list[str]:
-    """The remnant of the noise-model intervals, where it is not the default white one.
+    """The remnant of the noise model where it is not white, and the residuals' prewhitening.
+
+    Each where the fit's settings ask for it.
 
     Parameters
     ----------
@@ -234,10 +236,20 @@ def noise_lines(result) -> list[str]:
     """
     details = (result.uncertainty.get("parametric") or {}).get("details") or {}
     corner = details.get("remnant_corner")
-    if not corner:
-        return []
-    return [f"noise model: remnant low-passed at {corner:.3g} Hz, {details['remnant_std']:.3g} "
-            "N m (both fitted to the residuals)"]
+    out = []
+    if corner:
+        out.append(f"noise model: remnant low-passed at {corner:.3g} Hz, "
+                   f"{details['remnant_std']:.3g} N m (both fitted to the residuals)")
+    whitening = result.diagnostics.get("prewhitening")
+    if whitening and whitening.get("applied"):
+        out.append(f"residuals prewhitened: AR({whitening['order']}) filter of each channel's "
+                   f"output-error residual ({', '.join(whitening['channels'])}); output-error "
+                   f"V_N {whitening['output_error']['cost']:.4g}, refitted in "
+                   f"{whitening['iterations']} IPOPT iterations")
+    elif whitening:
+        out.append(f"residuals not prewhitened ({whitening.get('reason')}): the output-error "
+                   "fit stands")
+    return out
 
 
 def quantity_lines(quantities: dict) -> list[str]:

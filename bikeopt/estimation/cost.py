@@ -11,6 +11,11 @@ Derivatives, all exact:
   pass, with the output sensitivities ``J_i`` from one loop run per gain (a gain enters where
   the remnant does, so its sensitivity is the loop's response to an injection,
   :meth:`bikeopt.loop.closedloop.ClosedLoop.cost_hessian`).
+
+A term may be prewhitened (:mod:`bikeopt.estimation.prewhiten`): its scaled residual passes
+through a fixed FIR filter ``A`` of its run before it is squared, ``(A r)' (A r)``. The
+output gradient is then ``A' A r`` (the filter's adjoint, a time-reversed pass) and the
+Gauss-Newton part of the Hessian ``(A J)' (A J)``, no longer diagonal in time.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 
 from bikeopt.errors import BikeoptInputError
 from bikeopt.estimation.terms import CostTerm, effort_term, fit_term, without_effort
@@ -83,6 +89,9 @@ class GrayBoxCost:
         self.n_samples = sum(r.w.size for r in self.runs)
         self._inputs = [loop.inputs(r.w) for r in self.runs]
         self.evaluations = {"value": 0, "gradient": 0, "hessian": 0}
+        self.filters: dict = {}
+        """Run id -> per term, the FIR prewhitening filter of its residual or None
+        (:mod:`bikeopt.estimation.prewhiten`); empty: plain output error."""
         self._last = None
         self._last_gradient = None
         self._last_adjoint = None
@@ -121,7 +130,44 @@ class GrayBoxCost:
         -------
         GrayBoxCost
         """
-        return GrayBoxCost(self.loop, runs, self.terms if terms is None else terms, self.free)
+        return self._carry(GrayBoxCost(self.loop, runs, self.terms if terms is None else terms,
+                                       self.free))
+
+    def _carry(self, other: GrayBoxCost) -> GrayBoxCost:
+        """``other`` (a cost derived from this one) with this cost's filters of its runs."""
+        ids = {r.run_id for r in other.runs}
+        if len(other.terms) == len(self.terms):
+            other.filters = {k: v for k, v in self.filters.items() if k in ids}
+        return other
+
+    def with_filters(self, filters: dict) -> GrayBoxCost:
+        """The same cost with its residuals prewhitened (module docstring).
+
+        Parameters
+        ----------
+        filters : dict of str -> tuple of (ndarray or None)
+            Run id -> per term (in the order of :attr:`terms`), the FIR coefficients
+            ``[1, a_1, ..., a_n]`` (already divided by the innovation's standard deviation) or
+            None for a term left as it is.
+
+        Returns
+        -------
+        GrayBoxCost
+        """
+        for r in self.runs:
+            if len(filters.get(r.run_id, ())) != len(self.terms):
+                raise BikeoptInputError(f"prewhitening filters of run {r.run_id}",
+                                        len(filters.get(r.run_id, ())),
+                                        f"one entry per cost term ({len(self.terms)})")
+        other = self.with_runs(self.runs)
+        other.filters = {k: tuple(None if a is None else np.asarray(a, dtype=float) for a in v)
+                         for k, v in filters.items()}
+        return other
+
+    def _filter(self, run_index: int, term: int):
+        """The FIR filter of a term's residual in a run, or None."""
+        f = self.filters.get(self.runs[run_index].run_id)
+        return None if f is None else f[term]
 
     def bounds_of(self, name: str) -> tuple[float, float]:
         """Bounds of a free parameter (here a gain), in its unit.
@@ -186,10 +232,71 @@ class GrayBoxCost:
         """Per term: the scaled residual ``(yhat - y) / scale`` (effort: ``yhat / scale``)."""
         r = self.runs[run_index]
         res = []
-        for t, col in zip(self.terms, self._col, strict=True):
+        for k, (t, col) in enumerate(zip(self.terms, self._col, strict=True)):
             target = r.targets[t.channel] if t.kind == "fit" else 0.0
-            res.append((out[:, col] - target) / t.scale)
+            e = (out[:, col] - target) / t.scale
+            A = self._filter(run_index, k)
+            res.append(e if A is None else signal.lfilter(A, [1.0], e))
         return res
+
+    def _output_weights(self, run_index, out):
+        """``(dV/dout, diagonal d2V/dout2)`` of one run: the adjoint's seed and curvature.
+
+        A prewhitened term's curvature ``A'A`` is not diagonal: it is left out here and its
+        Gauss-Newton part added by :meth:`_filtered_gauss_newton`."""
+        d_out, curv = np.zeros_like(out), np.zeros_like(out)
+        for k, (t, col, e) in enumerate(zip(self.terms, self._col,
+                                            self._residuals(run_index, out), strict=True)):
+            c = 2.0 * t.weight / t.scale**2 / self.n_samples
+            A = self._filter(run_index, k)
+            if A is None:
+                d_out[:, col] += c * t.scale * e
+                curv[:, col] += c
+            else:
+                d_out[:, col] += c * t.scale * _filter_adjoint(A, e)
+        return d_out, curv
+
+    def _filtered_gauss_newton(self, theta) -> np.ndarray:
+        """``sum c (A J)' (A J)`` over the prewhitened terms (zeros when there are none)."""
+        p = len(self.free)
+        H = np.zeros((p, p))
+        if not self.filters:
+            return H
+        for i, sens in enumerate(self.sensitivities(theta)):
+            for k, t in enumerate(self.terms):
+                A = self._filter(i, k)
+                if A is not None:
+                    AJ = signal.lfilter(A, [1.0], sens[:, k, :], axis=0)
+                    H += 2.0 * t.weight / t.scale**2 / self.n_samples * (AJ.T @ AJ)
+        return H
+
+    def score_sensitivities(self, theta) -> list[np.ndarray]:
+        """:meth:`sensitivities` with each prewhitened term's ``J`` replaced by ``A'A J``.
+
+        The score of a prewhitened term is ``sum_t (A'A J)_t e_t`` in the raw residual ``e``,
+        so a noise model of ``e`` gives its covariance from these
+        (:func:`bikeopt.estimation.parametric.score_covariance`).
+
+        Parameters
+        ----------
+        theta : array_like, shape (p,)
+
+        Returns
+        -------
+        list of ndarray, shape (N, n_terms, p)
+        """
+        sens = self.sensitivities(theta)
+        if not self.filters:
+            return sens
+        out = []
+        for i, s in enumerate(sens):
+            s = np.array(s, copy=True)
+            for k in range(len(self.terms)):
+                A = self._filter(i, k)
+                if A is not None:
+                    s[:, k, :] = _filter_adjoint(A, signal.lfilter(A, [1.0], s[:, k, :], axis=0))
+            out.append(s)
+        return out
 
     def _simulate(self, theta):
         key = tuple(np.asarray(theta, dtype=float))
@@ -268,11 +375,7 @@ class GrayBoxCost:
             if self._diverged(out):
                 parts = None
                 break
-            d_out, curv = np.zeros_like(out), np.zeros_like(out)
-            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                c = 2.0 * t.weight / t.scale**2 / self.n_samples
-                d_out[:, col] += c * t.scale * e
-                curv[:, col] += c
+            d_out, curv = self._output_weights(i, out)
             parts.append((out, d_out, curv, self.loop.injection_gradient(d_out, K)))
         self._last_adjoint = (key, parts)
         return parts
@@ -310,7 +413,7 @@ class GrayBoxCost:
         H = np.zeros((len(K), len(K)))
         for out, d_out, curv, mu in parts:
             H += self.loop.cost_hessian(out, K, d_out, curv, adjoint=mu)
-        return H[np.ix_(self._idx, self._idx)]
+        return H[np.ix_(self._idx, self._idx)] + self._filtered_gauss_newton(theta)
 
     def jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """Stacked weighted residuals ``r`` and their exact Jacobian, ``V_N = r'r / N``.
@@ -327,7 +430,8 @@ class GrayBoxCost:
         Returns
         -------
         r : ndarray, shape (n_terms * N,)
-            ``sqrt(weight) (yhat - y) / scale`` (effort terms: ``sqrt(weight) yhat / scale``).
+            ``sqrt(weight) (yhat - y) / scale`` (effort terms: ``sqrt(weight) yhat / scale``),
+            through the term's filter where it is prewhitened.
         J : ndarray, shape (n_terms * N, p)
             ``dr / dtheta``.
         """
@@ -337,7 +441,10 @@ class GrayBoxCost:
             for k, (t, e) in enumerate(zip(self.terms, self._residuals(i, out), strict=True)):
                 s = np.sqrt(t.weight)
                 rs.append(s * e)
-                Js.append(s * sens[:, k, :] / t.scale)
+                A = self._filter(i, k)
+                J = sens[:, k, :] if A is None else signal.lfilter(A, [1.0], sens[:, k, :],
+                                                                   axis=0)
+                Js.append(s * J / t.scale)
         return np.concatenate(rs), np.vstack(Js)
 
     def sensitivities(self, theta) -> list[np.ndarray]:
@@ -396,3 +503,8 @@ class GrayBoxCost:
             One per run, columns :attr:`ClosedLoop.output_names`; the cached arrays, not copies.
         """
         return self._simulate(theta)
+
+
+def _filter_adjoint(A, x):
+    """``A' x`` for the causal FIR ``A`` along axis 0: the filter run backwards in time."""
+    return signal.lfilter(A, [1.0], x[::-1], axis=0)[::-1]

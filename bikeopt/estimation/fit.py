@@ -8,12 +8,12 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from bikeopt.errors import BikeoptInputError
-from bikeopt.estimation import estimable, held, intervals
+from bikeopt.estimation import estimable, held, intervals, prewhiten
 from bikeopt.estimation.assess import assess
 from bikeopt.estimation.correction import correct
 from bikeopt.estimation.cost import FitRun, GrayBoxCost
 from bikeopt.estimation.experiment import Experiment, MeasuredSignals, NonparametricOutputs
-from bikeopt.estimation.multistart import bounds, multistart, solve_starts
+from bikeopt.estimation.multistart import bounds, multistart, run_start, solve_starts
 from bikeopt.estimation.problem import IdentificationProblem
 from bikeopt.estimation.replay import Replay
 from bikeopt.estimation.result import FitResult, versions
@@ -469,13 +469,6 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
         cost, info = problem.build(products)
     else:
         info = {"source": "given"}
-    stage = None
-    if isinstance(cost, StructuralCost) and cost.structure:
-        records, rejected, stage = structural_multistart(problem, cost, settings, progress)
-    else:
-        records, rejected = multistart(cost, settings.starts, settings.seed,
-                                       ipopt_options=dict(settings.ipopt) or None,
-                                       progress=progress, max_rounds=settings.max_rounds)
     meat = measured_meat(problem, cost, products)
     replay = None
     if isinstance(problem.data, Experiment) and not (problem.rider.structure
@@ -483,12 +476,76 @@ def fit(problem: IdentificationProblem, settings: FitSettings | None = None, *, 
             settings.correct == "on" or (settings.correct == "auto"
                                          and isinstance(problem.data, NonparametricOutputs))):
         replay = Replay.of(problem, cost, products)
+    if settings.prewhiten and (meat is not None or replay is not None):
+        raise BikeoptInputError("prewhiten", settings.prewhiten,
+                                "0 for a fit to non-parametric outputs or with a bias "
+                                "correction (prewhitening weights measured residuals)",
+                                f"problem {problem.name}")
+    stage = None
+    if isinstance(cost, StructuralCost) and cost.structure:
+        records, rejected, stage = structural_multistart(problem, cost, settings, progress)
+    else:
+        records, rejected = multistart(cost, settings.starts, settings.seed,
+                                       ipopt_options=dict(settings.ipopt) or None,
+                                       progress=progress, max_rounds=settings.max_rounds)
+    whitening = None
+    if settings.prewhiten:
+        records, cost, whitening = prewhitened_stage(cost, records, settings)
     result = summarize(problem, settings, cost, records, rejected, info,
                        time.perf_counter() - t0, provenance, meat, replay)
     result.diagnostics["wall_seconds"] = time.perf_counter() - t0
     if stage is not None:
         result.diagnostics["gains_stage"] = stage
+    if whitening is not None:
+        result.diagnostics["prewhitening"] = whitening
     return result
+
+
+def prewhitened_stage(cost: GrayBoxCost, records, settings: FitSettings):
+    """The output-error fit's best start refitted with its residuals prewhitened.
+
+    (:mod:`bikeopt.estimation.prewhiten`.) Where no output-error start converged, or the
+    filters cannot be formed, or the prewhitened solve fails, the output-error fit stands and
+    the record says why.
+
+    Parameters
+    ----------
+    cost : GrayBoxCost
+        The output-error cost.
+    records : sequence of StartRecord
+        Its starts.
+    settings : FitSettings
+        With ``prewhiten`` > 0.
+
+    Returns
+    -------
+    records : list of StartRecord
+        The prewhitened solve alone, or ``records`` where it is not applied.
+    cost : GrayBoxCost
+        The prewhitened cost, or ``cost``.
+    info : dict
+        :func:`bikeopt.estimation.prewhiten.record`, with ``applied`` and the output-error
+        starts.
+    """
+    ok = [r for r in records if r.status == "converged"]
+    starts = {"starts": len(records), "converged": len(ok)}
+    if not ok:
+        return list(records), cost, {"order": settings.prewhiten, "applied": False,
+                                     "reason": "no output-error start converged",
+                                     "output_error_starts": starts}
+    best = min(ok, key=lambda r: r.cost)
+    try:
+        whitened = prewhiten.prewhitened(cost, np.array(best.x), settings.prewhiten)
+    except BikeoptInputError as exc:
+        return list(records), cost, {"order": settings.prewhiten, "applied": False,
+                                     "reason": str(exc), "output_error_starts": starts}
+    lower, upper = bounds(whitened)
+    rec = run_start(whitened, 0, np.array(best.x), lower, upper, dict(settings.ipopt) or None)
+    info = {**prewhiten.record(whitened, settings.prewhiten, best, rec),
+            "applied": rec.status == "converged", "output_error_starts": starts}
+    if rec.status != "converged":
+        return list(records), cost, info
+    return [rec], whitened, info
 
 
 def structural_multistart(problem: IdentificationProblem, cost: StructuralCost,

@@ -280,6 +280,9 @@ def ar1_product(M: np.ndarray, alpha: float) -> np.ndarray:
 def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
     """``Var(sum_t g_t)`` under the noise model (module docstring).
 
+    A prewhitened term's score is ``(A'A J)' e`` in the raw residual ``e`` that the noise
+    model describes (:meth:`GrayBoxCost.score_sensitivities`).
+
     Parameters
     ----------
     cost : GrayBoxCost
@@ -297,7 +300,8 @@ def score_covariance(cost, theta, noise: NoiseModel) -> np.ndarray:
     cols = [names.index(cost.terms[k].channel) for k in fit_terms]
     p = len(cost.free)
     total = np.zeros((p, p))
-    for out, sens in zip(cost.outputs(theta), cost.sensitivities(theta), strict=True):
+    for out, sens in zip(cost.outputs(theta), cost.score_sensitivities(theta),
+                         strict=True):
         J = sens[:, fit_terms, :]  # (N, fit terms, p)
         og = np.zeros((out.shape[0], len(names)))
         M = np.empty((out.shape[0], p))

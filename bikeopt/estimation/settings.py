@@ -10,6 +10,7 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 from bikeopt.errors import BikeoptInputError
+from bikeopt.estimation.prewhiten import MAX_ORDER
 
 
 def _whole(name: str, value, low: int, where: str) -> int:
@@ -58,6 +59,11 @@ class FitSettings:
         quantities the data determine): white (the synthetic generator's default), or a
         first-order low-pass whose corner is fitted to the residuals' spectra
         (:mod:`bikeopt.estimation.parametric`; docs/realistic.md).
+    prewhiten : int
+        0: output error (thesis eq. 3.12). ``n`` > 0: after the output-error multistart,
+        refit with every fitted residual whitened by an AR(``n``) filter of its own
+        output-error residual (:mod:`bikeopt.estimation.prewhiten`); for fits to measured
+        signals without a bias correction.
     """
 
     starts: int = 16
@@ -71,9 +77,14 @@ class FitSettings:
     correct: str = "auto"
     structure_starts: int = 4
     remnant: str = "white"
+    prewhiten: int = 0
 
     def __post_init__(self):
         where = "fit settings"
+        _whole("prewhiten", self.prewhiten, 0, where)
+        if self.prewhiten > MAX_ORDER:
+            raise BikeoptInputError("prewhiten", self.prewhiten,
+                                    f"an autoregressive order from 0 to {MAX_ORDER}", where)
         _whole("starts", self.starts, 1, where)
         _whole("structure_starts", self.structure_starts, 1, where)
         _whole("seed", self.seed, 0, where)
@@ -116,6 +127,8 @@ class FitSettings:
         """The fields, JSON-ready."""
         data = asdict(self)
         data["ipopt"] = dict(self.ipopt)
+        if not self.prewhiten:
+            del data["prewhiten"]  # records made before it existed keep their identity
         return data
 
     @classmethod

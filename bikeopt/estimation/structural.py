@@ -145,8 +145,9 @@ class StructuralCost(GrayBoxCost):
         -------
         StructuralCost
         """
-        return StructuralCost(self.plant, self.speed, self.rider, self.base_neuromuscular,
-                              self.dt, runs, self.terms if terms is None else terms)
+        return self._carry(StructuralCost(self.plant, self.speed, self.rider,
+                                          self.base_neuromuscular, self.dt, runs,
+                                          self.terms if terms is None else terms))
 
     def held_values(self) -> np.ndarray:
         """The values the held parameters are held at (:attr:`held`), in their units."""
@@ -174,8 +175,9 @@ class StructuralCost(GrayBoxCost):
                         if p.name in values and p.kind == "neuromuscular" else p)
         rider = replace(self.rider, delays=DelaySet.from_dict(delays, self.rider.channels),
                         held=tuple(held))
-        return StructuralCost(self.plant, self.speed, rider, self.base_neuromuscular, self.dt,
-                              self.runs, self.terms)
+        return self._carry(StructuralCost(self.plant, self.speed, rider,
+                                          self.base_neuromuscular, self.dt, self.runs,
+                                          self.terms))
 
     def with_held_free(self) -> StructuralCost:
         """This cost with its held parameters freed after the others, bounded by their ranges.
@@ -193,7 +195,8 @@ class StructuralCost(GrayBoxCost):
         # A freed filter parameter starts from the value it was held at.
         nm = replace(self.base_neuromuscular, **{p.name: p.value for p in self.held
                                                  if p.kind == "neuromuscular"})
-        return StructuralCost(self.plant, self.speed, rider, nm, self.dt, self.runs, self.terms)
+        return self._carry(StructuralCost(self.plant, self.speed, rider, nm, self.dt, self.runs,
+                                          self.terms))
 
     # -- the parameter vector -------------------------------------------------------------------
     def full_gains(self, theta) -> np.ndarray:
@@ -321,11 +324,7 @@ class StructuralCost(GrayBoxCost):
         for i, (run, out) in enumerate(zip(self.runs, outs, strict=True)):
             if self._diverged(out):
                 return None
-            d_out, curv = np.zeros_like(out), np.zeros_like(out)
-            for t, col, e in zip(self.terms, self._col, self._residuals(i, out), strict=True):
-                c = 2.0 * t.weight / t.scale**2 / self.n_samples
-                d_out[:, col] += c * t.scale * e
-                curv[:, col] += c
+            d_out, curv = self._output_weights(i, out)
             parts.append(derivs.derivatives(out, run.w, K, d_out, curv if hessian else None))
         return parts
 
@@ -354,7 +353,7 @@ class StructuralCost(GrayBoxCost):
         n = len(self.free)
         if parts is None:
             return np.full((n, n), np.nan)
-        return sum(H for _, H, _ in parts)
+        return sum(H for _, H, _ in parts) + self._filtered_gauss_newton(theta)
 
     def _compute_sensitivities(self, theta) -> list[np.ndarray]:
         """Exact ``d yhat / d theta`` over gains and structure, per run (one run per parameter).
