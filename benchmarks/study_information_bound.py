@@ -92,6 +92,8 @@ def main() -> int:
     ap.add_argument("--realizations", type=int, default=10)
     args = ap.parse_args()
     rows = [json.loads(line) for line in Path(args.rows).read_text().splitlines()]
+    # The benchmark keeps rows of earlier code beside the newest run's: the newest run only.
+    rows = [r for r in rows if r["code"] == rows[-1]["code"]]
     remnant = vdrop_own_riders.SETTINGS.remnant
     for case in args.speeds.split(","):
         ratios = {g: [] for g in NORMALIZED}

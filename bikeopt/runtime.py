@@ -17,10 +17,13 @@ One place for the process-wide facts:
 
 from __future__ import annotations
 
+import ast
 import errno
 import functools
 import hashlib
+import io
 import os
+import tokenize
 from pathlib import Path
 
 from bikeopt import __version__
@@ -145,7 +148,11 @@ def available_cores() -> int:
 
 
 def source_digest(package=None) -> str:
-    """SHA-256 over the sorted relative paths and contents of a package's ``.py`` files.
+    """SHA-256 over the sorted relative paths and the code of a package's ``.py`` files.
+
+    The code of a module is its source without docstrings, comments, trailing blanks and
+    empty lines (:func:`code_text`): a docstring or a comment cannot change a result, so
+    editing one leaves every stored fit and cached product current (issue 24).
 
     Parameters
     ----------
@@ -162,11 +169,57 @@ def source_digest(package=None) -> str:
     digest = hashlib.sha256()
     for rel in sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
                       if "__pycache__" not in p.parts):
-        data = (root / rel).read_bytes()
+        data = code_text((root / rel).read_text(encoding="utf-8")).encode()
         # Name and length first, so no two different file sets give the same stream.
         digest.update(f"{rel}\0{len(data)}\0".encode())
         digest.update(data)
     return digest.hexdigest()
+
+
+def code_text(source: str) -> str:
+    """A module's source without its docstrings and comments, blank lines dropped.
+
+    Docstrings are the string constants that stand as statements (module, class, function
+    and attribute docstrings), found by :mod:`ast`; comments by :mod:`tokenize`. Both give
+    positions that do not depend on the Python version, so the identity is the same under
+    every supported one. Strings that are values (assigned, passed, returned) are code.
+
+    Parameters
+    ----------
+    source : str
+
+    Returns
+    -------
+    str
+    """
+    lines = source.splitlines(keepends=True)
+
+    def column(line: int, byte_col: int) -> int:
+        # ast gives UTF-8 byte offsets, tokenize characters.
+        return len(lines[line - 1].encode("utf-8")[:byte_col].decode("utf-8", errors="ignore"))
+
+    spans = []
+    for node in ast.walk(ast.parse(source)):
+        for field in ("body", "orelse", "finalbody"):
+            statements = getattr(node, field, None)
+            for st in statements if isinstance(statements, list) else ():
+                if (isinstance(st, ast.Expr) and isinstance(st.value, ast.Constant)
+                        and isinstance(st.value.value, str)):
+                    spans.append((st.lineno, column(st.lineno, st.col_offset),
+                                  st.end_lineno, column(st.end_lineno, st.end_col_offset)))
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type == tokenize.COMMENT:
+            spans.append((*tok.start, *tok.end))
+    text = list(lines)
+    for l0, c0, l1, c1 in sorted(spans, reverse=True):
+        if l0 == l1:
+            text[l0 - 1] = text[l0 - 1][:c0] + text[l0 - 1][c1:]
+        else:
+            text[l0 - 1] = text[l0 - 1][:c0]
+            text[l0:l1 - 1] = [""] * (l1 - 1 - l0)
+            text[l1 - 1] = text[l1 - 1][c1:]
+    kept = (line.rstrip() for line in "".join(text).splitlines())
+    return "\n".join(line for line in kept if line.strip())
 
 
 @functools.lru_cache(maxsize=1)

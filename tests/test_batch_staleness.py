@@ -64,13 +64,29 @@ def test_the_source_digest_follows_every_source_file_and_nothing_else(tmp_path):
     (copy / "__pycache__" / "io.cpython-311.pyc").write_bytes(b"\0" * 64)
     (copy / "notes.txt").write_text("not code")
     assert source_digest(copy) == source_digest()
-    # One comment added to one module changes it, and so does a new module.
+    # One statement added to one module changes it, and so does a new module.
     module = copy / "batch" / "store.py"
-    module.write_text(module.read_text() + "# edited\n")
+    original = module.read_text()
+    module.write_text(original + "EDITED = 1\n")
     edited = source_digest(copy)
     assert edited != source_digest()
-    (copy / "batch" / "extra.py").write_text("")
+    (copy / "batch" / "extra.py").write_text("X = 1\n")
     assert source_digest(copy) not in (edited, source_digest())
+
+
+def test_docstrings_and_comments_do_not_change_the_code_identity(tmp_path):
+    # Issue 24: editing a docstring must not invalidate the committed reproduction or rebuild
+    # products. Every module's docstrings and comments edited at once: the same digest.
+    copy = package_copy(tmp_path)
+    for module in copy.rglob("*.py"):
+        text = module.read_text()
+        text = text.replace('"""', '"""Edited. ', 1) if '"""' in text else text
+        module.write_text("# an edited comment\n" + text.replace("\n\n\n", "\n\n\n# more\n"))
+    assert source_digest(copy) == source_digest()
+    # A string that is a value, not a docstring, does count: the test can fail.
+    store = copy / "batch" / "store.py"
+    store.write_text(store.read_text() + "\nLABEL = 'a value'\n")
+    assert source_digest(copy) != source_digest()
 
 
 def test_a_product_made_by_other_code_is_not_reused(tmp_path, monkeypatch):
