@@ -18,10 +18,12 @@ One place for the process-wide facts:
 from __future__ import annotations
 
 import ast
+import contextlib
 import errno
 import functools
 import hashlib
 import io
+import json
 import os
 import tokenize
 from pathlib import Path
@@ -147,12 +149,20 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+CODE_DIGESTS = "code-digests.json"
+"""File in the cache folder that maps a source file's SHA-256 to its code's (:func:`code_text`):
+stripping docstrings and comments takes about a second for the whole package, reading the
+map a few milliseconds, so each process does the work only for files it has not seen."""
+
+
 def source_digest(package=None) -> str:
     """SHA-256 over the sorted relative paths and the code of a package's ``.py`` files.
 
     The code of a module is its source without docstrings, comments, trailing blanks and
     empty lines (:func:`code_text`): a docstring or a comment cannot change a result, so
-    editing one leaves every stored fit and cached product current (issue 24).
+    editing one leaves every stored fit and cached product current (issue 24). Per file the
+    code's digest is looked up by the file's own digest in :data:`CODE_DIGESTS` and added
+    there when new (where the cache cannot be read or written it is computed every time).
 
     Parameters
     ----------
@@ -166,13 +176,36 @@ def source_digest(package=None) -> str:
         64 hexadecimal digits.
     """
     root = Path(package) if package is not None else Path(__file__).resolve().parent
+    store = cache_root() / CODE_DIGESTS
+    try:
+        known = json.loads(store.read_text())
+        known = known if isinstance(known, dict) else {}
+    except (OSError, ValueError):
+        known = {}
+    used = {}
     digest = hashlib.sha256()
     for rel in sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
                       if "__pycache__" not in p.parts):
-        data = code_text((root / rel).read_text(encoding="utf-8")).encode()
-        # Name and length first, so no two different file sets give the same stream.
-        digest.update(f"{rel}\0{len(data)}\0".encode())
-        digest.update(data)
+        data = (root / rel).read_bytes()
+        raw = hashlib.sha256(data).hexdigest()
+        code = known.get(raw)
+        if not isinstance(code, str):
+            code = hashlib.sha256(code_text(data.decode("utf-8")).encode()).hexdigest()
+        used[raw] = code
+        # Name first, so no two different file sets give the same stream.
+        digest.update(f"{rel}\0{code}\0".encode())
+    if any(k not in known for k in used):
+        # Other checkouts sharing the cache keep their entries, up to a bound.
+        merged = {**known, **used} if len(known) < 20000 else used
+        tmp = store.with_name(f"{store.name}.{os.getpid()}.tmp")
+        try:
+            store.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_text(json.dumps(merged))
+            os.replace(tmp, store)
+        except OSError:
+            # A read-only or full cache: the digest is the same, only slower next time.
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
     return digest.hexdigest()
 
 

@@ -19,7 +19,7 @@ from bikeopt.cli.main import main
 from bikeopt.data import synthetic
 from bikeopt.estimation.problemfile import load_problem_file
 from bikeopt.nonparametric import FirResults
-from bikeopt.runtime import code_identity, source_digest
+from bikeopt.runtime import CODE_DIGESTS, code_identity, source_digest
 
 TASK = "zero-delay_haptics-on_3.6"
 
@@ -72,6 +72,23 @@ def test_the_source_digest_follows_every_source_file_and_nothing_else(tmp_path):
     assert edited != source_digest()
     (copy / "batch" / "extra.py").write_text("X = 1\n")
     assert source_digest(copy) not in (edited, source_digest())
+
+
+def test_the_code_digest_map_is_a_cache_only(tmp_path, monkeypatch):
+    # Without the map, with a corrupt one, with a read-only cache folder: the same digest.
+    expected = source_digest()
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("BIKEOPT_CACHE", str(cache))
+    assert source_digest() == expected
+    stored = json.loads((cache / CODE_DIGESTS).read_text())
+    assert len(stored) == len(list(Path(bikeopt.__file__).parent.rglob("*.py")))
+    (cache / CODE_DIGESTS).write_text("{not json")
+    assert source_digest() == expected
+    # The corrupt map was replaced by a good one.
+    assert json.loads((cache / CODE_DIGESTS).read_text()) == stored
+    monkeypatch.setenv("BIKEOPT_CACHE", str(tmp_path / "file-not-folder"))
+    (tmp_path / "file-not-folder").write_text("")
+    assert source_digest() == expected
 
 
 def test_docstrings_and_comments_do_not_change_the_code_identity(tmp_path):
