@@ -31,8 +31,10 @@ covariance is the sandwich of the raw residuals' model with the scores ``(A'A J)
 (:meth:`GrayBoxCost.score_sensitivities`). It does not trust the noise model with the
 weighting: the efficient weighting, the inverse of the residuals' cross-spectral matrix
 across channels, would (one remnant seen by four channels makes that matrix nearly singular),
-and a Gauss-Newton iteration on it diverged or landed 2-50 standard deviations from the
-truth on the realistic riders (docs/realistic.md).
+and Gauss-Newton steps on it from the output-error estimate left the normalized gains a
+median 4.5 (up to 18) standard deviations from the truth on the realistic riders, 5.7 (up to
+37) on riders that are the model but for a low-passed remnant
+(``benchmarks/study_efficient_weighting.py``, docs/realistic.md).
 """
 
 from __future__ import annotations
