@@ -10,7 +10,7 @@ informative. The remedy of prediction-error identification with a fixed noise mo
 the noise model held fixed is output error on data prefiltered by the noise model's inverse)
 is to filter every residual by the inverse of its own spectrum before squaring it.
 
-Here the filters come from the data, in two stages:
+Here the filters come from the data, in three steps:
 
 1. the ordinary output-error fit gives ``theta_OE`` and its residuals ``e_c`` per run and
    fitted channel ``c``;
