@@ -94,7 +94,14 @@ def check_message(case: Case, result) -> None:
         assert fragment in message, f"{fragment!r} not in {message!r}"
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+QUICK = {next(c.id for c in CASES if c.id.split("-")[0] == command)
+         for command in dict.fromkeys(c.id.split("-")[0] for c in CASES)}
+"""One case per command in the quick run (``-m "not slow"``); each case is a subprocess of
+about 2 s, 121 of them about 4 minutes of CPU."""
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, id=c.id, marks=() if c.id in QUICK
+                                               else pytest.mark.slow) for c in CASES])
 def test_bad_input_is_refused_by_name_and_changes_nothing(case, tmp_path, tiny_dataset):
     if "/dev/full" in case.argv and not os.path.exists("/dev/full"):
         pytest.skip("no /dev/full on this system")
@@ -128,6 +135,7 @@ def test_force_replaces_a_regular_file_and_missing_folders_are_made_inside_the_c
     assert not list(tmp_path.rglob(".*.tmp*"))
 
 
+@pytest.mark.slow
 def test_synth_force_removes_only_what_the_old_manifest_named(tmp_path, tiny_dataset):
     out = tmp_path / "data"
     shutil.copytree(tiny_dataset, out)
@@ -191,6 +199,7 @@ def test_a_damaged_compiled_map_is_rebuilt_not_loaded(tmp_path, damage):
     assert all(lib.stat().st_size > 5000 for lib in cache.rglob("*.so"))
 
 
+@pytest.mark.slow
 def test_an_output_folder_may_end_with_a_slash(tmp_path):
     result = bikeopt(["data", "synth", "--kind", "lateral", "--riders", "1", "--duration", "12",
                       "--out", "data/"], tmp_path, tmp_path / "cache")

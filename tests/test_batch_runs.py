@@ -80,6 +80,7 @@ def digests(out: Path) -> dict:
             for p in sorted((out / "fits").glob("*.json")) if not p.name.endswith(".failed.json")}
 
 
+@pytest.mark.slow
 def test_killed_batch_resumes_to_identical_results(data, reference, tmp_path):
     problem = write_problem(tmp_path / "tiny.py", data)
     out = tmp_path / "out"
@@ -128,6 +129,7 @@ def processes_of_group(pgid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.slow
 def test_workers_exit_when_the_parent_is_killed_and_resume_completes(data, reference, tmp_path):
     """Issue 14: SIGKILL of the parent of a two-worker batch leaves no worker behind after
     10 s, and ``--resume`` then completes the batch with results identical to an uninterrupted
@@ -186,6 +188,7 @@ def test_a_running_scheduler_at_an_address_gets_the_same_tasks(data, reference, 
     assert summary.task_ids == ("zero-delay_haptics-on_2.8", "zero-delay_haptics-on_4.7")
 
 
+@pytest.mark.slow
 def test_a_failing_task_is_recorded_and_the_batch_completes(data, reference, tmp_path, capsys):
     # 9.9 m/s is not in the dataset: that fit raises in its worker. Through the command line,
     # with figures.
@@ -230,6 +233,7 @@ def test_a_task_that_kills_its_worker_fails_alone(data, reference, tmp_path):
     assert digests(tmp_path / "out") == {k: reference["digests"][k] for k in summary.task_ids}
 
 
+@pytest.mark.slow
 def test_a_truncated_task_file_is_reported_and_redone(data, reference, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(reference["out"], out)

@@ -74,6 +74,7 @@ def test_the_source_digest_follows_every_source_file_and_nothing_else(tmp_path):
     assert source_digest(copy) not in (edited, source_digest())
 
 
+@pytest.mark.slow
 def test_the_code_digest_map_is_a_cache_only(tmp_path, monkeypatch):
     # Without the map, with a corrupt one, with a read-only cache folder: the same digest.
     expected = source_digest()
@@ -125,6 +126,7 @@ def test_a_product_made_by_other_code_is_not_reused(tmp_path, monkeypatch):
 
 # -- FIR results used ------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_fit_of_recomputed_fir_results_is_refit_on_resume(dataset, tmp_path, monkeypatch,
                                                             capsys):
     work = tmp_path / "work"
@@ -171,6 +173,7 @@ def test_identifiability_takes_the_fir_folder_absolute(tmp_path, monkeypatch):
 
 # -- remote schedulers -----------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_remote_resume_refits_a_fit_of_data_changed_since(dataset, tmp_path, monkeypatch):
     checksum_less(dataset)
     (tmp_path / "p.py").write_text(PROBLEM.format(dataset=str(dataset)))
@@ -204,6 +207,7 @@ def test_a_dataset_this_machine_cannot_read_is_reported_on_remote_resume(tmp_pat
 
 # -- figures and tables of earlier runs ------------------------------------------------------
 
+@pytest.mark.slow
 def test_figures_and_tables_of_an_earlier_run_do_not_survive_a_refit(dataset, tmp_path):
     (tmp_path / "p.py").write_text(PROBLEM.format(dataset=str(dataset)))
     out = tmp_path / "out"

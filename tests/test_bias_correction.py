@@ -37,6 +37,7 @@ def noise_free_rider(folder, speed, seed):
     (4.7, 1, "thesis", {"K_phi", "K_deltadot"}),     # two gains at bounds at once
     (2.8, 1, "oe-nonparametric", set()),             # the FIR step's distortion alone
 ])
+@pytest.mark.slow
 def test_corrected_estimate_lands_on_the_generating_gains(tmp_path, speed, seed, estimator,
                                                           bound):
     folder, truth = noise_free_rider(tmp_path / "data", speed, seed)
@@ -66,6 +67,7 @@ def test_corrected_estimate_lands_on_the_generating_gains(tmp_path, speed, seed,
         assert q["interval"][0] <= normalized <= q["interval"][1], gain
 
 
+@pytest.mark.slow
 def test_a_correction_that_finds_no_gains_is_not_applied(tmp_path):
     """A structure that cannot reproduce its own estimate: VDROP without steer-rate feedback
     (Table D.1) on a rider who has it. The iteration finds no gains whose replay maps onto the

@@ -57,6 +57,7 @@ def test_the_noise_estimate_recovers_the_generators_levels(fitted):
     assert level.remnant_std == pytest.approx(settings.remnant_std, rel=0.15)
 
 
+@pytest.mark.slow
 def test_same_seed_same_replicates_whatever_the_split(fitted, tmp_path):
     _, result, _, _ = fitted
     a = run_bootstrap(result, tmp_path / "a", 6, seed=3, spec=ExecutorSpec(workers=1),
@@ -70,6 +71,7 @@ def test_same_seed_same_replicates_whatever_the_split(fitted, tmp_path):
     assert a["summary"]["n_replicates"] == 6
 
 
+@pytest.mark.slow
 def test_a_killed_bootstrap_resumes_to_the_same_replicates(fitted, tmp_path):
     _, result, path, _ = fitted
     reference = run_bootstrap(result, tmp_path / "ref", 8, seed=1,
@@ -92,6 +94,7 @@ def test_a_killed_bootstrap_resumes_to_the_same_replicates(fitted, tmp_path):
     assert [r["x"] for r in again["rows"]] == [r["x"] for r in reference["rows"]]
 
 
+@pytest.mark.slow
 def test_bootstrap_json_names_its_fit_and_data_and_a_changed_fit_is_not_resumed(fitted,
                                                                                  tmp_path):
     """bootstrap.json held only the problem's name: it now records the fit file (its path, the

@@ -82,6 +82,7 @@ def run_under(kernel: str | None, folder: Path) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_generator_and_a_fit_agree_under_two_openblas_kernels(tmp_path):
     kernel = second_kernel()
     a = run_under(None, tmp_path / "default")
@@ -203,6 +204,7 @@ def test_the_manifest_refuses_a_malformed_fingerprint(generated, tmp_path):
 
 # -- resume and status -----------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_fit_from_another_cpu_is_current_and_a_code_edit_is_named_first(generated, tmp_path,
                                                                           monkeypatch):
     (tmp_path / "p.py").write_text(PROBLEM.format(dataset=str(generated)))

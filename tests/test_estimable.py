@@ -60,6 +60,7 @@ def _family(truth, omega):
     return {**out, "K_Tdelta": k_new - 1.0, "omega_c": omega, "zeta": D / omega}
 
 
+@pytest.mark.slow
 def test_normalized_gains_are_what_the_data_determine_and_their_variance_is_unique():
     # Gains and filter free: the Hessian is singular along the family. A raw gain moves along
     # it (not estimable); K_i/(1+K_Tdelta) and omega_c^2 (1 + K_Tdelta) do not, and their noise

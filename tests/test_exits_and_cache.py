@@ -123,6 +123,7 @@ sys.exit(main(sys.argv[2:]))
 
 
 @pytest.mark.parametrize("command", ["run", "synth"])
+@pytest.mark.slow
 def test_workers_that_cannot_start_are_a_named_error_not_silent_success(command, tmp_path,
                                                                         dataset):
     interpreter = tmp_path / "python-not-executable"
@@ -190,6 +191,7 @@ def writable_again(cache: Path) -> None:
 
 
 @pytest.mark.parametrize("mechanism", ["mount", "chmod"])
+@pytest.mark.slow
 def test_a_read_only_cache_serves_what_it_holds_and_names_what_it_cannot_build(
         mechanism, tmp_path, dataset):
     cache = tmp_path / "cache"
@@ -432,6 +434,7 @@ def with_suppressed_kill(pgid: int) -> None:
 
 
 @pytest.mark.skipif(not LINUX, reason="needs /proc")
+@pytest.mark.slow
 def test_ctrl_c_mid_batch_prints_one_line_and_the_batch_resumes(tmp_path, dataset):
     fir = tmp_path / "fir"
     assert bikeopt(["fir", dataset, "--out", fir, "--no-progress", "--no-figures"], tmp_path,
@@ -454,6 +457,7 @@ def test_ctrl_c_mid_batch_prints_one_line_and_the_batch_resumes(tmp_path, datase
 
 
 @pytest.mark.skipif(not LINUX, reason="needs /proc")
+@pytest.mark.slow
 def test_ctrl_c_while_synth_workers_start_prints_one_line(tmp_path):
     """SIGINT while the workers import bikeopt: before, each printed its own traceback."""
     argv = ["data", "synth", "--kind", "lateral", "--riders", "4", "--duration", "12",

@@ -123,6 +123,7 @@ def pulses(n, dt=0.005, every=2.0, width=0.1, amplitude=150.0):
     return np.where(((t - 0.5) % every) < width, amplitude, 0.0) * (t >= 0.5)
 
 
+@pytest.mark.slow
 def test_white_information_predicts_a_monte_carlo_of_refits():
     # Closed loop (zero-delay rider, Table 3.2 gains at 2.8 m/s, haptics on), white noise on
     # the fitted steer and heading whose variances do NOT match the cost's weights (0.8 and

@@ -129,6 +129,7 @@ def null_runs(w):
 
 
 @pytest.mark.parametrize("channel", ["white", "lowpass", "oscillating"])
+@pytest.mark.slow
 def test_rejection_rate_under_h0_is_nominal(null_runs, channel):
     rec = null_runs[channel]
     count = int(np.sum(rec["rejected"]))
@@ -203,6 +204,7 @@ def test_covariance_formula_against_monte_carlo(w):
     assert len(test.lags) == 30 and test.lags[0] == pytest.approx(9.5 * DT)
 
 
+@pytest.mark.slow
 def test_model_error_is_found_and_the_white_formula_fails(w, model_error):
     rng = np.random.default_rng(13)
     error_rms = math.sqrt(np.mean(np.concatenate(model_error) ** 2))
@@ -360,6 +362,7 @@ def test_figure_has_a_panel_and_a_band_per_channel(w, model_error, tmp_path):
     assert checks.rejected and "oscillating" in checks.verdict
 
 
+@pytest.mark.slow
 def test_at_a_joint_estimate_the_sensitivities_are_projected_out(w):
     # Two channels fitted jointly with shared parameters: y1 quiet, y2 noisy. The estimate's
     # error, driven by y2's noise, leaves J1 dtheta in y1's residuals: a response to w that a

@@ -109,6 +109,7 @@ def refused(result, *fragments) -> str:
 
 # -- what a batch leaves in its folder -------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_batch_marks_its_folder_and_lists_every_file_it_wrote(made):
     out = made / "out"
     marker = read_marker(out)
@@ -124,6 +125,7 @@ def test_a_batch_marks_its_folder_and_lists_every_file_it_wrote(made):
 
 # -- the user's files in a bikeopt folder ----------------------------------------------------
 
+@pytest.mark.slow
 def test_a_rerun_removes_only_files_bikeopt_wrote(made, tmp_path):
     """The second run (one estimator) makes the first run's tables and summary figures of
     two estimators stale; before, every file of their name patterns went, the user's too."""
@@ -151,6 +153,7 @@ def test_a_rerun_removes_only_files_bikeopt_wrote(made, tmp_path):
     assert edited.name not in files and not set(own) & set(files)
 
 
+@pytest.mark.slow
 def test_a_file_at_a_name_bikeopt_writes_is_moved_aside_never_replaced(made, tmp_path):
     work = work_copy(made, tmp_path)
     out = work / "out"
@@ -177,6 +180,7 @@ def test_a_file_at_a_name_bikeopt_writes_is_moved_aside_never_replaced(made, tmp
 
 
 @pytest.mark.parametrize("sub", ["figures", "fits"])
+@pytest.mark.slow
 def test_a_subfolder_that_is_a_link_is_refused_before_any_work(made, tmp_path, sub):
     """The issue's second case: ``DIR/figures`` (or ``DIR/fits``) a link to a user's folder
     in a folder bikeopt made, and ``--resume``."""
@@ -194,6 +198,7 @@ def test_a_subfolder_that_is_a_link_is_refused_before_any_work(made, tmp_path, s
     assert not (work.parent / "cache").exists()  # no data prepared
 
 
+@pytest.mark.slow
 def test_a_batch_folder_another_process_holds_is_refused(made, tmp_path):
     work = work_copy(made, tmp_path)
     from bikeopt.batch.folder import OutputFolder
@@ -205,6 +210,7 @@ def test_a_batch_folder_another_process_holds_is_refused(made, tmp_path):
 
 # -- a kill at any moment --------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_the_ledger_survives_a_kill_and_resume_settles_it(made, tmp_path):
     work = tmp_path / "work"
     work.mkdir()
@@ -234,6 +240,7 @@ def test_the_ledger_survives_a_kill_and_resume_settles_it(made, tmp_path):
 
 # -- folders of an earlier bikeopt -----------------------------------------------------------
 
+@pytest.mark.slow
 def test_an_old_bikeopt_folder_is_refused_until_adopted(made, tmp_path):
     work = work_copy(made, tmp_path)
     out = work / "out"

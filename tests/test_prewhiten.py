@@ -143,6 +143,7 @@ def test_prewhitened_score_covariance_against_monte_carlo_of_the_adjoint_gradien
     assert np.max(np.abs(observed / raw - 1.0)) > 0.5
 
 
+@pytest.mark.slow
 def test_prewhitened_fits_hold_the_generating_gains_and_are_narrower():
     # Riders that are the model, with a 1 Hz low-passed remnant: both estimators are
     # consistent; the prewhitened one weights the frequencies where the residuals are small.

@@ -27,6 +27,7 @@ def dataset(tmp_path):
     return checksum_less(synthetic.synthesize(settings, tmp_path / "a" / "data", workers=1))
 
 
+@pytest.mark.slow
 def test_an_edited_run_file_changes_the_fit_and_resume_refits_it(dataset, tmp_path):
     problem_file = tmp_path / "p.py"
     problem_file.write_text(PROBLEM.format(dataset=str(dataset)))

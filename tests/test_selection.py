@@ -133,6 +133,7 @@ def test_the_generating_model_is_ranked_first_or_tied(generator, other):
     assert rows[generator]["cv"]["mean"] < rows[other]["cv"]["mean"]
 
 
+@pytest.mark.slow
 def test_a_needless_parameter_ties_or_loses_and_the_white_likelihood_would_take_it():
     # Nested ground truth: the zero-delay rider's K_Tdelta fixed at its true value is the true
     # model with one parameter fewer. BIC with the effective samples keeps it (first or tied);

@@ -104,6 +104,7 @@ def _slow_error_deg(error, start=2000, block=2000):
     return _rms_deg(e[:e.size // block * block].reshape(-1, block).mean(axis=1))
 
 
+@pytest.mark.slow
 def test_kinematic_pseudo_roll_has_no_slow_error_during_pulls(rides):
     # What the slow filters (and the magnetometer's tilt compensation) use is the pseudo
     # measurement's slow content: the steady-turn roll (B.5-B.8) is wrong there by more than
@@ -124,6 +125,7 @@ def test_kinematic_pseudo_roll_has_no_slow_error_during_pulls(rides):
         assert slow_kin < 0.05 * slow_thesis
 
 
+@pytest.mark.slow
 def test_default_roll_within_a_few_hundredths_of_a_degree(rides):
     # Default conversion (kinematic pseudo measurement, Kalman smoother) against the truth,
     # and against the thesis's pseudo measurement in the same smoother with its own tuning.

@@ -36,6 +36,7 @@ def _rms(a, b):
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
+@pytest.mark.slow
 def test_converted_states_match_the_truth(converted):
     dataset, rides = converted
     lowpass = butter(4, 10.0, fs=1000.0, output="sos")
@@ -126,6 +127,7 @@ def test_complementary_heading_needs_a_magnetometer(tmp_path):
                          states.Settings(heading="complementary"))
 
 
+@pytest.mark.slow
 def test_convert_without_imu_position_says_which_field(manifest_obj, raw_folder, tmp_path):
     # A raw folder from before the kinematic pseudo measurement: the default conversion names
     # the missing raw.json field; the thesis's pseudo measurement converts it as before.
@@ -212,6 +214,7 @@ def test_raw_manifest_rules(manifest_obj, tmp_path, change, match):
 
 # --- CLI -------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_cli_synth_convert_calibrate_figures(tmp_path, capsys):
     raw, ds, figs = tmp_path / "raw", tmp_path / "ds", tmp_path / "figs"
     assert main(["sensors", "synth", str(raw), "--rides", "1", "--duration", "12",

@@ -104,6 +104,7 @@ def test_torque_feedback_hides_the_filter_and_the_golgi_delay():
     assert abs(weakest["tau_visual"]) < 1e-3
 
 
+@pytest.mark.slow
 def test_a_determined_delay_has_its_profile_despite_the_filter_torque_family():
     # The family makes the Hessian singular; the profile's calibration needs [H^-1]_ii of the
     # delay, which does not load on the null space (a generalized inverse gives it).
@@ -119,6 +120,7 @@ def test_a_determined_delay_has_its_profile_despite_the_filter_torque_family():
                                atol=0.1 * (curve.wald[1] - curve.wald[0]))
 
 
+@pytest.mark.slow
 def test_noise_free_pulls_give_back_every_determined_parameter(tmp_path):
     problem, truth = _data(condition="no-torque-feedback")
     cost, _ = problem.build()

@@ -30,6 +30,7 @@ def test_step_mean_of_a_held_record_is_the_held_value():
 
 
 @pytest.mark.parametrize("speed", [2.8, 5.7])
+@pytest.mark.slow
 def test_noise_free_record_fitted_without_effort_lands_on_the_generating_gains(tmp_path, speed):
     settings = synthetic.default_settings(
         "lateral", riders=1, speeds=(speed,), conditions=("haptics-on",), spread=0.0,
